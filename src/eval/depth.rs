@@ -1,0 +1,183 @@
+//! Depth metrics (§8.1): prediction clipped to [1e-4, 10] m, GT unclipped, valid = GT > 1e-4,
+//! computed per image and averaged over images.
+
+use super::VALID_DEPTH_MIN;
+use serde::Serialize;
+
+/// Predictions are clipped to this range before scoring, metres.
+pub const PRED_CLIP_M: (f32, f32) = (1e-4, 10.0);
+
+/// The nine depth metrics, in the reference's printed order
+/// `[SILog, log10, AbsRel, SqRel, RMSE, RMSE_log, δ1, δ2, δ3]`.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
+pub struct DepthMetrics {
+    /// Scale-invariant log error `sqrt(mean e² − (mean e)²)`, e = ln pred − ln gt.
+    pub silog: f64,
+    /// Mean |log10 pred − log10 gt|.
+    pub log10: f64,
+    /// Mean |gt − pred| / gt.
+    pub abs_rel: f64,
+    /// Mean (gt − pred)² / gt.
+    pub sq_rel: f64,
+    /// sqrt(mean (gt − pred)²), metres.
+    pub rmse: f64,
+    /// sqrt(mean (ln gt − ln pred)²).
+    pub rmse_log: f64,
+    /// Fraction with max(gt/pred, pred/gt) < 1.25.
+    pub delta1: f64,
+    /// … < 1.25².
+    pub delta2: f64,
+    /// … < 1.25³.
+    pub delta3: f64,
+}
+
+/// Metrics of one image over pixels with valid GT (and inside `region` when given); `None` when no
+/// pixel is valid (such images are skipped, §8.1).
+pub fn depth_metrics(pred: &[f32], gt: &[f32], region: Option<&[bool]>) -> Option<DepthMetrics> {
+    let mut n = 0usize;
+    let (mut abs_rel, mut sq_rel, mut sq, mut sq_log, mut log10) = (0.0, 0.0, 0.0, 0.0, 0.0);
+    let (mut e_sum, mut e_sq) = (0.0, 0.0);
+    let (mut d1, mut d2, mut d3) = (0usize, 0usize, 0usize);
+    for (i, (&p, &g)) in pred.iter().zip(gt).enumerate() {
+        if g.is_nan() || g <= VALID_DEPTH_MIN || region.is_some_and(|r| !r[i]) {
+            continue;
+        }
+        // NaN predictions count as the lower clip (they are invalid output, not skipped).
+        let p = if p.is_nan() {
+            PRED_CLIP_M.0
+        } else {
+            p.clamp(PRED_CLIP_M.0, PRED_CLIP_M.1)
+        };
+        let (p, g) = (f64::from(p), f64::from(g));
+        n += 1;
+        let diff = g - p;
+        abs_rel += diff.abs() / g;
+        sq_rel += diff * diff / g;
+        sq += diff * diff;
+        let e = p.ln() - g.ln();
+        sq_log += e * e;
+        e_sum += e;
+        e_sq += e * e;
+        log10 += (p.log10() - g.log10()).abs();
+        let ratio = (g / p).max(p / g);
+        d1 += usize::from(ratio < 1.25);
+        d2 += usize::from(ratio < 1.25 * 1.25);
+        d3 += usize::from(ratio < 1.25 * 1.25 * 1.25);
+    }
+    if n == 0 {
+        return None;
+    }
+    let nf = n as f64;
+    let mean_e = e_sum / nf;
+    Some(DepthMetrics {
+        silog: (e_sq / nf - mean_e * mean_e).max(0.0).sqrt(),
+        log10: log10 / nf,
+        abs_rel: abs_rel / nf,
+        sq_rel: sq_rel / nf,
+        rmse: (sq / nf).sqrt(),
+        rmse_log: (sq_log / nf).sqrt(),
+        delta1: d1 as f64 / nf,
+        delta2: d2 as f64 / nf,
+        delta3: d3 as f64 / nf,
+    })
+}
+
+/// Averages per-image depth metrics over images.
+#[derive(Debug, Clone, Default)]
+pub struct DepthAccumulator {
+    sum: DepthMetrics,
+    images: usize,
+}
+
+impl DepthAccumulator {
+    /// Adds one image (no-op for `None`, i.e. an image without valid GT).
+    pub fn add(&mut self, m: Option<DepthMetrics>) {
+        let Some(m) = m else { return };
+        let s = &mut self.sum;
+        s.silog += m.silog;
+        s.log10 += m.log10;
+        s.abs_rel += m.abs_rel;
+        s.sq_rel += m.sq_rel;
+        s.rmse += m.rmse;
+        s.rmse_log += m.rmse_log;
+        s.delta1 += m.delta1;
+        s.delta2 += m.delta2;
+        s.delta3 += m.delta3;
+        self.images += 1;
+    }
+
+    /// Number of images added.
+    pub fn images(&self) -> usize {
+        self.images
+    }
+
+    /// The mean over images (all zero when none was added).
+    pub fn mean(&self) -> DepthMetrics {
+        let n = self.images.max(1) as f64;
+        let s = self.sum;
+        DepthMetrics {
+            silog: s.silog / n,
+            log10: s.log10 / n,
+            abs_rel: s.abs_rel / n,
+            sq_rel: s.sq_rel / n,
+            rmse: s.rmse / n,
+            rmse_log: s.rmse_log / n,
+            delta1: s.delta1 / n,
+            delta2: s.delta2 / n,
+            delta3: s.delta3 / n,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn perfect_prediction_scores_zero_error() {
+        let gt = [1.0, 2.0, 3.0];
+        let m = depth_metrics(&gt, &gt, None).unwrap();
+        assert_eq!((m.abs_rel, m.rmse, m.silog), (0.0, 0.0, 0.0));
+        assert_eq!((m.delta1, m.delta2, m.delta3), (1.0, 1.0, 1.0));
+    }
+
+    #[test]
+    fn metrics_by_hand() {
+        // gt = [1, 2], pred = [1.1, 2]: AbsRel = (0.1/1 + 0)/2 = 0.05; SqRel = 0.01/2 = 0.005;
+        // RMSE = sqrt(0.01/2); δ1 = 1 (1.1 < 1.25).
+        let m = depth_metrics(&[1.1, 2.0], &[1.0, 2.0], None).unwrap();
+        assert!((m.abs_rel - 0.05).abs() < 1e-6);
+        assert!((m.sq_rel - 0.005).abs() < 1e-6);
+        assert!((m.rmse - 0.005f64.sqrt()).abs() < 1e-6);
+        let e = 1.1f64.ln();
+        assert!((m.rmse_log - (e * e / 2.0).sqrt()).abs() < 1e-6);
+        assert!((m.silog - (e * e / 2.0 - (e / 2.0) * (e / 2.0)).sqrt()).abs() < 1e-6);
+        assert!((m.log10 - 1.1f64.log10() / 2.0).abs() < 1e-6);
+        assert_eq!(m.delta1, 1.0);
+    }
+
+    #[test]
+    fn prediction_is_clipped_and_invalid_gt_ignored() {
+        // pred 20 → 10 against gt 5: AbsRel = 1, δ1 = 0, δ3 = 0 (2 > 1.953). GT 0 pixel ignored.
+        let m = depth_metrics(&[20.0, 3.0], &[5.0, 0.0], None).unwrap();
+        assert!((m.abs_rel - 1.0).abs() < 1e-9);
+        assert_eq!((m.delta1, m.delta3), (0.0, 0.0));
+        assert!(depth_metrics(&[1.0], &[0.0], None).is_none());
+    }
+
+    #[test]
+    fn region_restricts_pixels() {
+        let m = depth_metrics(&[2.0, 1.0], &[1.0, 1.0], Some(&[false, true])).unwrap();
+        assert_eq!(m.abs_rel, 0.0);
+    }
+
+    #[test]
+    fn accumulator_averages_per_image() {
+        let mut acc = DepthAccumulator::default();
+        acc.add(depth_metrics(&[1.1, 2.0], &[1.0, 2.0], None)); // 0.05
+        acc.add(depth_metrics(&[1.0], &[1.0], None)); // 0
+        acc.add(None);
+        assert_eq!(acc.images(), 2);
+        assert!((acc.mean().abs_rel - 0.025).abs() < 1e-6);
+    }
+}

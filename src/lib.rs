@@ -1,0 +1,18 @@
+//! planemvs: streaming, real-time 3D plane reconstruction from posed video.
+//!
+//! An implementation of "PlaneMVS: 3D Plane Reconstruction from Multi-View Stereo" (CVPR 2022) inside
+//! a live pipeline. See `README.md` for the commands and `docs/DESIGN.md` for the architecture.
+
+// Public modules:
+pub mod classes;
+pub mod dataset;
+pub mod eval;
+pub mod frame;
+pub mod geometry;
+pub mod raster;
+
+// Public items:
+pub use classes::PlaneClass;
+pub use frame::{FrameError, PosedFrame};
+pub use geometry::{CamPlane, Intrinsics, Pose, WorldPlane};
+pub use raster::{DepthMap, Raster};

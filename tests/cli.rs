@@ -1,0 +1,87 @@
+use crate::util::{repo, shared_data};
+use std::process::Command;
+
+fn planemvs(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_planemvs"))
+        .args(args)
+        .output()
+        .expect("run planemvs")
+}
+
+fn json(out: &std::process::Output) -> serde_json::Value {
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).expect("one JSON object")
+}
+
+#[test]
+fn info_json_on_the_bundled_recording() {
+    let dir = repo().join("recordings/hololens_000");
+    let v = json(&planemvs(&["info", dir.to_str().unwrap(), "--json"]));
+    assert_eq!(v["layout"], "recording");
+    assert_eq!(v["frames"], 40);
+    assert_eq!(
+        (v["width"].as_u64(), v["height"].as_u64()),
+        (Some(540), Some(360))
+    );
+    for key in [
+        "fx",
+        "fy",
+        "cx",
+        "cy",
+        "trajectory_m",
+        "mean_baseline_m",
+        "depth_coverage",
+    ] {
+        assert!(v[key].is_number(), "{key} missing");
+    }
+    assert!((v["fx"].as_f64().unwrap() - 495.5678).abs() < 1e-3);
+    let cov = v["depth_coverage"].as_f64().unwrap();
+    assert!((0.35..=0.78).contains(&cov), "{cov}");
+}
+
+#[test]
+fn info_on_the_shared_hololens_sequence() {
+    let Some(dir) = shared_data("hololens_dvmvs/000") else {
+        eprintln!("shared data not present; skipped");
+        return;
+    };
+    let v = json(&planemvs(&["info", dir.to_str().unwrap(), "--json"]));
+    assert_eq!(v["layout"], "dvmvs");
+    assert_eq!(v["frames"], 100);
+    assert_eq!(
+        (v["width"].as_u64(), v["height"].as_u64()),
+        (Some(540), Some(360))
+    );
+    assert!((v["fx"].as_f64().unwrap() - 495.57).abs() < 0.01);
+    // SOURCE.md: 8.3 m path, 8.4 cm per frame, 65 % valid depth.
+    assert!((v["trajectory_m"].as_f64().unwrap() - 8.3).abs() < 0.05);
+    assert!((v["mean_baseline_m"].as_f64().unwrap() - 0.084).abs() < 0.001);
+    assert!((v["depth_coverage"].as_f64().unwrap() - 0.65).abs() < 0.01);
+}
+
+#[test]
+fn convert_then_info_round_trips_and_bad_paths_fail_cleanly() {
+    let tmp = crate::util::tempdir();
+    let out = tmp.path().join("conv");
+    let src = repo().join("recordings/hololens_000");
+    let o = planemvs(&[
+        "convert",
+        src.to_str().unwrap(),
+        out.to_str().unwrap(),
+        "--frames",
+        "3",
+        "--png",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v = json(&planemvs(&["info", out.to_str().unwrap(), "--json"]));
+    assert_eq!(v["frames"], 3);
+    let o = planemvs(&["info", tmp.path().join("nowhere").to_str().unwrap()]);
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("nowhere"));
+    let o = planemvs(&["info", src.to_str().unwrap(), "--intrinsics", "1,2,3"]);
+    assert!(!o.status.success());
+}

@@ -1,0 +1,11 @@
+//! All integration tests, built into one binary so the crate is linked once.
+
+/// Shared fixtures: temporary directories and small images.
+mod util;
+
+/// The `planemvs` command line, run as a real process.
+mod cli;
+/// Every external layout on small fixture directories the tests write, malformed files included.
+mod datasets;
+/// The project's recording layout: writer → reader round trip.
+mod recording;
