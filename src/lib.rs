@@ -10,6 +10,7 @@ pub mod eval;
 pub mod frame;
 pub mod geometry;
 pub mod raster;
+pub mod synth;
 
 // Public items:
 pub use classes::PlaneClass;

@@ -49,6 +49,33 @@ enum Command {
         #[arg(long)]
         name: Option<String>,
     },
+    /// Render a synthetic piecewise-planar room with exact ground truth into a recording.
+    Synth {
+        /// Scene and trajectory seed.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Number of frames (30 Hz).
+        #[arg(long, default_value_t = 90)]
+        frames: usize,
+        /// Image width.
+        #[arg(long, default_value_t = 640)]
+        width: u32,
+        /// Image height.
+        #[arg(long, default_value_t = 480)]
+        height: u32,
+        /// Sensor noise, 8-bit levels (standard deviation).
+        #[arg(long, default_value_t = 2.0)]
+        noise: f32,
+        /// Store colour as PNG instead of JPEG.
+        #[arg(long)]
+        png: bool,
+        /// JPEG quality (1–100).
+        #[arg(long, default_value_t = 90)]
+        jpeg_quality: u8,
+        /// Output directory (created).
+        #[arg(long)]
+        out: PathBuf,
+    },
 }
 
 /// Where frames come from: a sequence directory with an optional forced layout and intrinsics.
@@ -125,6 +152,39 @@ fn run(cli: Cli) -> Result<ExitCode> {
                 start..frames.map_or(usize::MAX, |n| start.saturating_add(n)),
                 name,
             )
+        }
+        Command::Synth {
+            seed,
+            frames,
+            width,
+            height,
+            noise,
+            png,
+            jpeg_quality,
+            out,
+        } => {
+            if out.join(dataset::recording::MANIFEST).exists() {
+                bail!(
+                    "{} already holds a recording; choose a new directory",
+                    out.display()
+                );
+            }
+            let mut config =
+                planemvs::synth::SynthConfig::new(seed, frames).with_size(width, height);
+            config.noise_sigma = noise;
+            let colour = if png {
+                dataset::recording::ColourFormat::Png
+            } else {
+                dataset::recording::ColourFormat::Jpeg(jpeg_quality.clamp(1, 100))
+            };
+            let started = std::time::Instant::now();
+            let manifest = planemvs::synth::write_recording(config, &out, colour)?;
+            println!(
+                "wrote {frames} synthetic frames (seed {seed}, {width}x{height}) to {} in {:.1} s",
+                manifest.display(),
+                started.elapsed().as_secs_f64()
+            );
+            Ok(ExitCode::SUCCESS)
         }
     }
 }

@@ -9,3 +9,5 @@ mod cli;
 mod datasets;
 /// The project's recording layout: writer → reader round trip.
 mod recording;
+/// Synthetic scenes: exact geometry, determinism, layout round trip.
+mod synth;

@@ -150,6 +150,8 @@ pub enum Layout {
     Scannet,
     /// DeepVideoMVS / HoloLens sample layout.
     Dvmvs,
+    /// Generated in-process by `planemvs::synth` (never detected from a directory).
+    Synthetic,
 }
 
 impl Layout {
@@ -170,6 +172,7 @@ impl Layout {
             Layout::Tum => "tum",
             Layout::Scannet => "scannet",
             Layout::Dvmvs => "dvmvs",
+            Layout::Synthetic => "synthetic",
         }
     }
 
@@ -191,6 +194,7 @@ impl Layout {
             Layout::SevenScenes => io::list_dir(dir)
                 .map(|files| files.iter().any(|f| seven_scenes::is_pose_file(f)))
                 .unwrap_or(false),
+            Layout::Synthetic => false,
         }
     }
 
@@ -308,6 +312,11 @@ pub fn open(dir: &Path, options: OpenOptions) -> Result<Box<dyn FrameSource>, Da
         Layout::Tum => Box::new(tum::open(dir, options.intrinsics)?),
         Layout::Scannet => Box::new(scannet::open(dir, options.intrinsics)?),
         Layout::Dvmvs => Box::new(dvmvs::open(dir, options.intrinsics)?),
+        Layout::Synthetic => {
+            return Err(DatasetError::UnknownLayout {
+                path: dir.to_path_buf(),
+            });
+        }
     };
     if source.is_empty() {
         return Err(DatasetError::Empty {
@@ -361,7 +370,7 @@ fn assemble(
 /// Nominal frame period used for layouts without timestamps (30 Hz), nanoseconds.
 pub const NOMINAL_FRAME_PERIOD_NS: i64 = 33_333_333;
 
-fn check_index(index: usize, len: usize) -> Result<(), DatasetError> {
+pub(crate) fn check_index(index: usize, len: usize) -> Result<(), DatasetError> {
     if index >= len {
         return Err(DatasetError::OutOfRange { index, len });
     }

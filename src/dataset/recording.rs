@@ -491,7 +491,7 @@ impl RecordingWriter {
                     expected: depth.size(),
                     got: depth.size(),
                 })?;
-                buf.save(&path).map_err(save_err(&path))?;
+                save_png(&path, &buf)?;
                 Some(rel)
             }
             None => None,
@@ -506,7 +506,7 @@ impl RecordingWriter {
                 let inst_rel = format!("gt/instances/{stem}.png");
                 let sem_rel = format!("gt/semantics/{stem}.png");
                 let p = self.root.join(&inst_rel);
-                image::ImageBuffer::<image::Luma<u16>, _>::from_raw(
+                let inst = image::ImageBuffer::<image::Luma<u16>, _>::from_raw(
                     gt.instances.width(),
                     gt.instances.height(),
                     gt.instances.as_slice().to_vec(),
@@ -514,11 +514,10 @@ impl RecordingWriter {
                 .ok_or_else(|| DatasetError::Missing {
                     path: p.clone(),
                     what: "instance map data".into(),
-                })?
-                .save(&p)
-                .map_err(save_err(&p))?;
+                })?;
+                save_png(&p, &inst)?;
                 let p = self.root.join(&sem_rel);
-                image::GrayImage::from_raw(
+                let sem = image::GrayImage::from_raw(
                     gt.semantics.width(),
                     gt.semantics.height(),
                     gt.semantics.as_slice().to_vec(),
@@ -526,9 +525,8 @@ impl RecordingWriter {
                 .ok_or_else(|| DatasetError::Missing {
                     path: p.clone(),
                     what: "semantic map data".into(),
-                })?
-                .save(&p)
-                .map_err(save_err(&p))?;
+                })?;
+                save_png(&p, &sem)?;
                 (Some(inst_rel), Some(sem_rel))
             }
             None => (None, None),
@@ -568,6 +566,31 @@ impl RecordingWriter {
         write_json_atomic(&path, &self.manifest)?;
         Ok(path)
     }
+}
+
+/// Writes a PNG with the best compression (depth and label maps are written once, read often).
+fn save_png<P>(
+    path: &Path,
+    img: &image::ImageBuffer<P, Vec<P::Subpixel>>,
+) -> Result<(), DatasetError>
+where
+    P: image::PixelWithColorType,
+    [P::Subpixel]: image::EncodableLayout,
+{
+    use image::ImageEncoder;
+    let file = std::fs::File::create(path).map_err(io_err(path))?;
+    let enc = image::codecs::png::PngEncoder::new_with_quality(
+        std::io::BufWriter::new(file),
+        image::codecs::png::CompressionType::Best,
+        image::codecs::png::FilterType::Adaptive,
+    );
+    enc.write_image(
+        image::EncodableLayout::as_bytes(img.as_raw().as_slice()),
+        img.width(),
+        img.height(),
+        P::COLOR_TYPE,
+    )
+    .map_err(save_err(path))
 }
 
 /// Writes pretty JSON through a temporary file and a rename, so readers never see half a file.
