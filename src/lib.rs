@@ -9,7 +9,9 @@ pub mod dataset;
 pub mod eval;
 pub mod frame;
 pub mod geometry;
+pub mod mvs;
 pub mod raster;
+pub mod select;
 pub mod synth;
 
 // Public items:

@@ -49,6 +49,29 @@ enum Command {
         #[arg(long)]
         name: Option<String>,
     },
+    /// Evaluate a stage against the sequence's ground truth (the paper's metrics).
+    Eval {
+        #[command(flatten)]
+        source: SourceArgs,
+        /// Stage to evaluate.
+        #[arg(long, default_value = "mvs")]
+        stage: planemvs::eval::runner::Stage,
+        /// Evaluate at most this many target frames (spread over the sequence).
+        #[arg(long)]
+        frames: Option<usize>,
+        /// Most source views per target.
+        #[arg(long, default_value_t = 2)]
+        sources: usize,
+        /// Write per-frame pictures (colour | depth | GT | error) into this directory.
+        #[arg(long)]
+        dump: Option<PathBuf>,
+        /// MVS settings as JSON (any subset of the fields; the rest keep their defaults).
+        #[arg(long)]
+        mvs_config: Option<PathBuf>,
+        /// Print one JSON object instead of a table.
+        #[arg(long)]
+        json: bool,
+    },
     /// Render a synthetic piecewise-planar room with exact ground truth into a recording.
     Synth {
         /// Scene and trajectory seed.
@@ -152,6 +175,71 @@ fn run(cli: Cli) -> Result<ExitCode> {
                 start..frames.map_or(usize::MAX, |n| start.saturating_add(n)),
                 name,
             )
+        }
+        Command::Eval {
+            source,
+            stage,
+            frames,
+            sources,
+            dump,
+            mvs_config,
+            json,
+        } => {
+            let seq = source.open()?;
+            let mvs = match &mvs_config {
+                Some(path) => {
+                    let text = std::fs::read_to_string(path)
+                        .with_context(|| format!("reading {}", path.display()))?;
+                    serde_json::from_str(&text)
+                        .with_context(|| format!("parsing {}", path.display()))?
+                }
+                None => planemvs::mvs::MvsConfig::default(),
+            };
+            let options = planemvs::eval::runner::EvalOptions {
+                stage,
+                max_frames: frames,
+                select: planemvs::select::SelectConfig {
+                    max_sources: sources.max(1),
+                    ..Default::default()
+                },
+                mvs,
+                dump_dir: dump,
+            };
+            let report =
+                planemvs::eval::runner::evaluate(seq.as_ref(), &options, |done, total| {
+                    if !json {
+                        eprint!("\revaluated {done}/{total}");
+                    }
+                })?;
+            if json {
+                println!("{}", serde_json::to_string(&report)?);
+            } else {
+                eprintln!();
+                let d = &report.depth_pixel;
+                println!(
+                    "frames           {} ({} without a source, {} failed)",
+                    report.frames, report.no_source, report.failed
+                );
+                println!(
+                    "depth (pixel)    AbsRel {:.3}  SqRel {:.3}  RMSE {:.3}  RMSE_log {:.3}  δ1 {:.3}  δ2 {:.3}  δ3 {:.3}",
+                    d.abs_rel, d.sq_rel, d.rmse, d.rmse_log, d.delta1, d.delta2, d.delta3
+                );
+                let t = &report.mvs_timings_ms;
+                println!(
+                    "time per frame   {:.1} ms (features {:.1}, cost volume {:.1}, aggregation {:.1}, refinement {:.1}, upsampling {:.1})",
+                    report.ms_per_frame,
+                    t.features_ms,
+                    t.cost_volume_ms,
+                    t.aggregation_ms,
+                    t.refinement_ms,
+                    t.upsampling_ms
+                );
+            }
+            Ok(if report.failed > 0 {
+                ExitCode::from(2)
+            } else {
+                ExitCode::SUCCESS
+            })
         }
         Command::Synth {
             seed,

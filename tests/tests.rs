@@ -7,6 +7,8 @@ mod util;
 mod cli;
 /// Every external layout on small fixture directories the tests write, malformed files included.
 mod datasets;
+/// Plane MVS on synthetic views with exact ground truth.
+mod mvs;
 /// The project's recording layout: writer → reader round trip.
 mod recording;
 /// Synthetic scenes: exact geometry, determinism, layout round trip.

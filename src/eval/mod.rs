@@ -8,7 +8,9 @@
 //! and the predicted depth the masks are scored with.
 
 mod depth;
+pub mod dump;
 mod planes;
+pub mod runner;
 mod segmentation;
 mod semantic;
 

@@ -8,7 +8,7 @@
 //! Pose composition is `f64` (long trajectories accumulate error); per-pixel work is `f32`.
 
 mod intrinsics;
-mod plane;
+pub mod plane;
 pub mod pose;
 
 pub use intrinsics::{Intrinsics, IntrinsicsError};

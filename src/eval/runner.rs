@@ -1,0 +1,229 @@
+//! Evaluation of a whole sequence: for each target frame with a source (the paper's rule), run the
+//! stages and score them against the ground truth the sequence has.
+
+use super::{DepthAccumulator, DepthMetrics, depth_metrics};
+use crate::dataset::{DatasetError, FrameSource};
+use crate::frame::PosedFrame;
+use crate::mvs::{Matcher, MvsConfig, MvsError, MvsTimings, SweepMatcher};
+use crate::select::{SelectConfig, select_sources};
+use serde::Serialize;
+use std::collections::HashMap;
+use std::path::PathBuf;
+use std::sync::Arc;
+
+/// Which stages to run and score.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Stage {
+    /// Plane MVS: pixel-planar depth.
+    Mvs,
+}
+
+impl std::str::FromStr for Stage {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "mvs" => Ok(Stage::Mvs),
+            other => Err(format!("unknown stage `{other}` (available: mvs)")),
+        }
+    }
+}
+
+/// Evaluation settings.
+#[derive(Debug, Clone)]
+pub struct EvalOptions {
+    /// Stage to evaluate.
+    pub stage: Stage,
+    /// Evaluate at most this many target frames (evenly spread), all by default.
+    pub max_frames: Option<usize>,
+    /// Source selection (the paper's rule by default; sources may come after the target).
+    pub select: SelectConfig,
+    /// MVS settings.
+    pub mvs: MvsConfig,
+    /// Write per-frame PNGs (colour, depth, GT, error) here.
+    pub dump_dir: Option<PathBuf>,
+}
+
+/// Errors of an evaluation run.
+#[derive(Debug, thiserror::Error)]
+pub enum EvalError {
+    /// Reading the sequence failed.
+    #[error(transparent)]
+    Dataset(#[from] DatasetError),
+    /// MVS could not be set up.
+    #[error(transparent)]
+    Mvs(#[from] MvsError),
+    /// The sequence has no depth to score against.
+    #[error("the sequence has no ground-truth depth to evaluate against")]
+    NoGroundTruth,
+}
+
+/// The depth metrics under the JSON names of the eval object.
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct DepthReport {
+    /// AbsRel.
+    pub abs_rel: f64,
+    /// SqRel.
+    pub sq_rel: f64,
+    /// RMSE, m.
+    pub rmse: f64,
+    /// RMSE of log depth.
+    pub rmse_log: f64,
+    /// δ < 1.25.
+    pub delta1: f64,
+    /// δ < 1.25².
+    pub delta2: f64,
+    /// δ < 1.25³.
+    pub delta3: f64,
+}
+
+impl From<DepthMetrics> for DepthReport {
+    fn from(m: DepthMetrics) -> Self {
+        Self {
+            abs_rel: m.abs_rel,
+            sq_rel: m.sq_rel,
+            rmse: m.rmse,
+            rmse_log: m.rmse_log,
+            delta1: m.delta1,
+            delta2: m.delta2,
+            delta3: m.delta3,
+        }
+    }
+}
+
+/// Result of an evaluation.
+#[derive(Debug, Clone, Serialize)]
+pub struct EvalReport {
+    /// Target frames scored.
+    pub frames: usize,
+    /// Pixel-planar depth metrics (whole image, valid GT).
+    pub depth_pixel: DepthReport,
+    /// Mean MVS time per frame, ms (decoding excluded).
+    pub ms_per_frame: f64,
+    /// Mean time per MVS step, ms.
+    pub mvs_timings_ms: MvsTimings,
+    /// Frames without a source under the selection rule.
+    pub no_source: usize,
+    /// Frames that failed (decode or MVS errors), each reported on stderr.
+    pub failed: usize,
+}
+
+/// Keeps recently decoded frames: sources are shared between neighbouring targets.
+struct FrameStore<'a> {
+    source: &'a dyn FrameSource,
+    frames: HashMap<usize, Arc<PosedFrame>>,
+}
+
+impl<'a> FrameStore<'a> {
+    fn get(&mut self, index: usize) -> Result<Arc<PosedFrame>, DatasetError> {
+        if let Some(f) = self.frames.get(&index) {
+            return Ok(Arc::clone(f));
+        }
+        let f = Arc::new(self.source.read(index)?);
+        self.frames.insert(index, Arc::clone(&f));
+        Ok(f)
+    }
+
+    fn evict_before(&mut self, index: usize) {
+        self.frames.retain(|&i, _| i + 64 >= index);
+    }
+}
+
+/// Evaluates a sequence; `progress` is called after each target with (done, total).
+pub fn evaluate(
+    source: &dyn FrameSource,
+    options: &EvalOptions,
+    mut progress: impl FnMut(usize, usize),
+) -> Result<EvalReport, EvalError> {
+    let matcher = SweepMatcher::new(options.mvs)?;
+    let metas = (0..source.len())
+        .map(|i| source.meta(i))
+        .collect::<Result<Vec<_>, _>>()?;
+    if !metas.iter().any(|m| m.has_depth) {
+        return Err(EvalError::NoGroundTruth);
+    }
+    let k = source.intrinsics();
+    let mut targets: Vec<(usize, Vec<usize>)> = Vec::new();
+    let mut no_source = 0;
+    for i in 0..metas.len() {
+        let s = select_sources(&options.select, &k, &metas, i);
+        if s.is_empty() || !metas[i].has_depth {
+            no_source += usize::from(s.is_empty());
+            continue;
+        }
+        targets.push((i, s));
+    }
+    if let Some(n) = options.max_frames
+        && n < targets.len()
+    {
+        let step = targets.len() as f64 / n as f64;
+        targets = (0..n)
+            .map(|j| targets[(j as f64 * step) as usize].clone())
+            .collect();
+    }
+    let mut store = FrameStore {
+        source,
+        frames: HashMap::new(),
+    };
+    let mut acc = DepthAccumulator::default();
+    let mut timing_sum = MvsTimings::default();
+    let mut failed = 0;
+    let total = targets.len();
+    for (done, (ti, si)) in targets.iter().enumerate() {
+        store.evict_before(*ti);
+        let mut run = || -> Result<(Arc<PosedFrame>, crate::mvs::MvsOutput), String> {
+            let target = store.get(*ti).map_err(|e| e.to_string())?;
+            let sources = si
+                .iter()
+                .map(|&j| store.get(j))
+                .collect::<Result<Vec<_>, _>>()
+                .map_err(|e| e.to_string())?;
+            let refs: Vec<&PosedFrame> = sources.iter().map(|s| s.as_ref()).collect();
+            let out = matcher
+                .estimate(&target, &refs)
+                .map_err(|e| e.to_string())?;
+            Ok((target, out))
+        };
+        match run() {
+            Ok((target, out)) => {
+                if let Some(gt) = &target.depth {
+                    acc.add(depth_metrics(out.depth.as_slice(), gt.as_slice(), None));
+                    if let Some(dir) = &options.dump_dir
+                        && let Err(e) = super::dump::write_depth_panel(dir, &target, &out.depth)
+                    {
+                        eprintln!("frame {}: could not write dump: {e}", target.id);
+                    }
+                }
+                let t = out.timings;
+                timing_sum.features_ms += t.features_ms;
+                timing_sum.cost_volume_ms += t.cost_volume_ms;
+                timing_sum.aggregation_ms += t.aggregation_ms;
+                timing_sum.refinement_ms += t.refinement_ms;
+                timing_sum.upsampling_ms += t.upsampling_ms;
+                timing_sum.total_ms += t.total_ms;
+            }
+            Err(e) => {
+                eprintln!("frame index {ti}: {e}");
+                failed += 1;
+            }
+        }
+        progress(done + 1, total);
+    }
+    let n = acc.images().max(1) as f64;
+    let mean = |v: f64| v / n;
+    Ok(EvalReport {
+        frames: acc.images(),
+        depth_pixel: acc.mean().into(),
+        ms_per_frame: mean(timing_sum.total_ms),
+        mvs_timings_ms: MvsTimings {
+            features_ms: mean(timing_sum.features_ms),
+            cost_volume_ms: mean(timing_sum.cost_volume_ms),
+            aggregation_ms: mean(timing_sum.aggregation_ms),
+            refinement_ms: mean(timing_sum.refinement_ms),
+            upsampling_ms: mean(timing_sum.upsampling_ms),
+            total_ms: mean(timing_sum.total_ms),
+        },
+        no_source,
+        failed,
+    })
+}

@@ -1,0 +1,360 @@
+//! Matching cost of the target against warped sources, per pixel, on a dense grid of inverse depths.
+//!
+//! For a target pixel x with ray `r = K_t⁻¹ x̃` and a plane p, the homography `H = K_s (R − t pᵀ) K_t⁻¹`
+//! sends x to `K_s (R r − t (pᵀ r))`, and `−pᵀ r = 1/D` is the inverse depth the plane gives that pixel.
+//! The warp of a pixel therefore depends on the hypothesis only through its inverse depth there. We
+//! evaluate the warp (the same formula, written `y = A x̃ + b s` with `A = K_s R K_t⁻¹`, `b = K_s t`,
+//! `s = 1/D`) once per pixel on a dense inverse-depth grid and keep, per pixel, the matching cost
+//! along it; every slanted hypothesis — the 512 of the coarse volume and the continuous ones of
+//! refinement — then reads its cost at each pixel by interpolating that curve. This costs one warp
+//! per (pixel, level, source) instead of one per (pixel, hypothesis, source), with the hypotheses'
+//! slant entering through which level each pixel of a window reads. [`reference_plane_cost`] is the
+//! direct per-hypothesis homography warp, kept as the oracle of the tests.
+//!
+//! Layout of [`CostCurves::data`]: `[pixel][level]`, pixel row-major, so one pixel's curve is
+//! contiguous for the lookups of the plane stages.
+
+use super::features::FrameFeatures;
+use crate::geometry::Pose;
+use crate::raster::Raster;
+use glam::{Mat3, Vec3};
+use rayon::prelude::*;
+
+/// Marker of a (pixel, level) that no source sees.
+pub const INVALID_COST: f32 = 1e6;
+/// Anything above this is treated as invalid after interpolation.
+pub const INVALID_THRESHOLD: f32 = 1e5;
+/// Per-sample costs are truncated here (robust L1: occlusions and specularities cost no more than
+/// a plain mismatch). Standardised-intensity units.
+pub const TRUNCATION: f32 = 1.5;
+/// Largest amount by which one source's cost may exceed the best source's in the combination
+/// (occlusion robustness), standardised-intensity units.
+pub const SOURCE_OCCLUSION_MARGIN: f32 = 0.3;
+
+/// A uniform grid of inverse depths `s_ℓ = min + ℓ·step`, 1/m.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct InverseDepthLevels {
+    /// Smallest inverse depth (farthest depth), 1/m.
+    pub min: f32,
+    /// Spacing, 1/m.
+    pub step: f32,
+    /// Number of levels.
+    pub count: usize,
+}
+
+impl InverseDepthLevels {
+    /// `count` levels covering depths `[near_m, far_m]`.
+    pub fn new(near_m: f32, far_m: f32, count: usize) -> Self {
+        let count = count.max(2);
+        let (lo, hi) = (1.0 / far_m, 1.0 / near_m);
+        Self {
+            min: lo,
+            step: (hi - lo) / (count - 1) as f32,
+            count,
+        }
+    }
+
+    /// Inverse depth of level ℓ.
+    pub fn at(&self, level: usize) -> f32 {
+        self.min + self.step * level as f32
+    }
+
+    /// Fractional level of an inverse depth (may be outside `[0, count − 1]`).
+    pub fn position(&self, s: f32) -> f32 {
+        (s - self.min) / self.step
+    }
+}
+
+/// The warp of one source: `y = a · (u, v, 1) + b · s`, source pixel `(y₀, y₁) / y₂`.
+#[derive(Debug, Clone, Copy)]
+pub struct SourceWarp<'a> {
+    /// The source's features.
+    pub features: &'a FrameFeatures,
+    /// `K_s R K_t⁻¹` (f32).
+    pub a: Mat3,
+    /// `K_s t` (f32).
+    pub b: Vec3,
+}
+
+impl<'a> SourceWarp<'a> {
+    /// The warp from the target's working-resolution camera into a source's.
+    pub fn new(target: &FrameFeatures, source: &'a FrameFeatures, src_from_tgt: &Pose) -> Self {
+        let a = source.intrinsics.k() * src_from_tgt.rotation * target.intrinsics.k_inv();
+        let b = source.intrinsics.k() * src_from_tgt.translation;
+        Self {
+            features: source,
+            a: a.as_mat3(),
+            b: b.as_vec3(),
+        }
+    }
+}
+
+/// Per-pixel matching-cost curves over inverse depth.
+#[derive(Debug, Clone)]
+pub struct CostCurves {
+    /// Width of the grid, pixels.
+    pub width: u32,
+    /// Height, pixels.
+    pub height: u32,
+    /// The inverse-depth grid.
+    pub levels: InverseDepthLevels,
+    /// `[pixel][level]` costs; [`INVALID_COST`] where no source sees the point.
+    pub data: Vec<f32>,
+    /// `1 / levels.step`, for the lookups.
+    pub inv_step: f32,
+}
+
+impl CostCurves {
+    /// The cost of pixel `index` at inverse depth `s` by linear interpolation; `None` outside the
+    /// grid or where no source sees it.
+    #[inline]
+    pub fn sample(&self, index: usize, s: f32) -> Option<f32> {
+        let pos = self.levels.position(s);
+        let last = (self.levels.count - 1) as f32;
+        if !(0.0..=last).contains(&pos) {
+            return None;
+        }
+        let l = (pos as usize).min(self.levels.count - 2);
+        let f = pos - l as f32;
+        let base = index * self.levels.count + l;
+        let c = self.data[base] + f * (self.data[base + 1] - self.data[base]);
+        (c < INVALID_THRESHOLD).then_some(c)
+    }
+
+    /// Averages `factor × factor` blocks of pixels (valid levels only), for the coarse volume.
+    pub fn pooled(&self, factor: u32) -> CostCurves {
+        let f = factor.max(1) as usize;
+        let (w, h) = (self.width as usize / f, self.height as usize / f);
+        let l = self.levels.count;
+        let sw = self.width as usize;
+        let mut data = vec![INVALID_COST; w * h * l];
+        data.par_chunks_mut(w * l).enumerate().for_each(|(y, row)| {
+            for x in 0..w {
+                for lv in 0..l {
+                    let (mut acc, mut n) = (0.0f32, 0u32);
+                    for dy in 0..f {
+                        for dx in 0..f {
+                            let c = self.data[((y * f + dy) * sw + x * f + dx) * l + lv];
+                            if c < INVALID_THRESHOLD {
+                                acc += c;
+                                n += 1;
+                            }
+                        }
+                    }
+                    if n > 0 {
+                        row[x * l + lv] = acc / n as f32;
+                    }
+                }
+            }
+        });
+        CostCurves {
+            width: w as u32,
+            height: h as u32,
+            levels: self.levels,
+            data,
+            inv_step: self.inv_step,
+        }
+    }
+}
+
+/// Bilinear sample of a raster at (x, y); `None` outside `[0, w−1] × [0, h−1]` (only in-view
+/// samples count, unlike the reference's zero padding).
+#[inline]
+pub fn bilinear(r: &Raster<f32>, x: f32, y: f32) -> Option<f32> {
+    let (w, h) = (r.width() as usize, r.height() as usize);
+    if !(x >= 0.0 && y >= 0.0 && x <= (w - 1) as f32 && y <= (h - 1) as f32) {
+        return None;
+    }
+    let (x0, y0) = (
+        (x as usize).min(w.saturating_sub(2)),
+        (y as usize).min(h.saturating_sub(2)),
+    );
+    let (fx, fy) = (x - x0 as f32, y - y0 as f32);
+    let d = r.as_slice();
+    let i = y0 * w + x0;
+    let (x1, y1) = (usize::from(w > 1), if h > 1 { w } else { 0 });
+    let top = d[i] + fx * (d[i + x1] - d[i]);
+    let bottom = d[i + y1] + fx * (d[i + y1 + x1] - d[i + y1]);
+    Some(top + fy * (bottom - top))
+}
+
+/// Combines per-source costs: the mean, with each cost capped at the best one plus
+/// [`SOURCE_OCCLUSION_MARGIN`], so a source that sees an occluder instead of the target point adds at
+/// most that margin while agreeing sources average their noise down.
+#[inline]
+fn combine(costs: &[f32]) -> f32 {
+    let mut best = f32::INFINITY;
+    for &c in costs {
+        best = best.min(c);
+    }
+    if !best.is_finite() {
+        return INVALID_COST;
+    }
+    let cap = best + SOURCE_OCCLUSION_MARGIN;
+    let (mut acc, mut n) = (0.0, 0u32);
+    for &c in costs.iter().filter(|c| c.is_finite()) {
+        acc += c.min(cap);
+        n += 1;
+    }
+    acc / n as f32
+}
+
+/// Most source views a target may use at once.
+pub const MAX_SOURCES: usize = 8;
+
+/// Cost curves of the target against the warped sources (at most [`MAX_SOURCES`]).
+pub fn cost_curves(
+    target: &FrameFeatures,
+    sources: &[SourceWarp],
+    levels: InverseDepthLevels,
+) -> CostCurves {
+    let (w, h) = (
+        target.descriptor.width() as usize,
+        target.descriptor.height() as usize,
+    );
+    let l = levels.count;
+    let sources = &sources[..sources.len().min(MAX_SOURCES)];
+    let mut data = vec![INVALID_COST; w * h * l];
+    data.par_chunks_mut(w * l).enumerate().for_each(|(v, row)| {
+        let zt = target.descriptor.row(v as u32);
+        // Per-source costs of one pixel along all levels (∞ = not in view).
+        let mut per_source = vec![f32::INFINITY; sources.len() * l];
+        for u in 0..w {
+            let x = Vec3::new(u as f32, v as f32, 1.0);
+            let z = zt[u];
+            for (i, src) in sources.iter().enumerate() {
+                sweep_pixel(
+                    src,
+                    src.a * x + src.b * levels.min,
+                    src.b * levels.step,
+                    z,
+                    &mut per_source[i * l..(i + 1) * l],
+                );
+            }
+            let out = &mut row[u * l..(u + 1) * l];
+            for (lv, o) in out.iter_mut().enumerate() {
+                let mut costs = [f32::INFINITY; MAX_SOURCES];
+                for i in 0..sources.len() {
+                    costs[i] = per_source[i * l + lv];
+                }
+                *o = combine(&costs[..sources.len()]);
+            }
+        }
+    });
+    CostCurves {
+        width: w as u32,
+        height: h as u32,
+        levels,
+        data,
+        inv_step: 1.0 / levels.step,
+    }
+}
+
+/// One target pixel against one source along the levels: `y = base + ℓ·step_vec`, the source
+/// descriptor sampled bilinearly at `(y₀, y₁)/y₂` (strictly inside the image), truncated |Δz|.
+#[inline]
+fn sweep_pixel(src: &SourceWarp, base: Vec3, step_vec: Vec3, z: f32, out: &mut [f32]) {
+    let d = src.features.descriptor.as_slice();
+    let (w, h) = (
+        src.features.descriptor.width() as usize,
+        src.features.descriptor.height() as usize,
+    );
+    let (wm1, hm1) = ((w - 1) as f32, (h - 1) as f32);
+    let mut y = base;
+    for o in out.iter_mut() {
+        *o = f32::INFINITY;
+        if y.z > 1e-6 {
+            let inv = 1.0 / y.z;
+            let (xs, ys) = (y.x * inv, y.y * inv);
+            if xs >= 0.0 && ys >= 0.0 && xs < wm1 && ys < hm1 {
+                let (x0, y0) = (xs as usize, ys as usize);
+                let (fx, fy) = (xs - x0 as f32, ys - y0 as f32);
+                let i = y0 * w + x0;
+                let (r0, r1) = (&d[i..i + 2], &d[i + w..i + w + 2]);
+                let top = r0[0] + fx * (r0[1] - r0[0]);
+                let bottom = r1[0] + fx * (r1[1] - r1[0]);
+                *o = (z - (top + fy * (bottom - top))).abs().min(TRUNCATION);
+            }
+        }
+        y += step_vec;
+    }
+}
+
+/// The matching cost of target pixel `index` (row-major in the target's working grid) at any inverse
+/// depth `s` by the direct warp — what [`CostCurves::sample`] approximates between levels. Used
+/// where the curves' level spacing is too coarse (the final sub-level search).
+pub fn pixel_cost(target: &FrameFeatures, sources: &[SourceWarp], index: usize, s: f32) -> f32 {
+    let w = target.descriptor.width() as usize;
+    let (u, v) = ((index % w) as f32, (index / w) as f32);
+    let z = target.descriptor.as_slice()[index];
+    let x = Vec3::new(u, v, 1.0);
+    let mut costs = [f32::INFINITY; MAX_SOURCES];
+    for (c, src) in costs.iter_mut().zip(sources) {
+        let mut out = [f32::INFINITY];
+        sweep_pixel(src, src.a * x + src.b * s, Vec3::ZERO, z, &mut out);
+        *c = out[0];
+    }
+    combine(&costs[..sources.len().min(MAX_SOURCES)])
+}
+
+/// Oracle: the cost at target pixel (u, v) of plane `p` (target camera, working resolution) by the
+/// direct homography warp `H(p)` into every source, combined as in [`cost_curves`].
+pub fn reference_plane_cost(
+    target: &FrameFeatures,
+    sources: &[(&FrameFeatures, Pose)],
+    p: glam::DVec3,
+    u: u32,
+    v: u32,
+) -> f32 {
+    let z = *target.descriptor.get(u, v);
+    let costs: Vec<f32> = sources
+        .iter()
+        .map(|(src, src_from_tgt)| {
+            let h = crate::geometry::plane::homography(
+                p,
+                &target.intrinsics,
+                &src.intrinsics,
+                src_from_tgt,
+            );
+            let y = h * glam::DVec3::new(f64::from(u), f64::from(v), 1.0);
+            if y.z <= 1e-9 {
+                return f32::INFINITY;
+            }
+            bilinear(&src.descriptor, (y.x / y.z) as f32, (y.y / y.z) as f32)
+                .map_or(f32::INFINITY, |zs| (z - zs).abs().min(TRUNCATION))
+        })
+        .collect();
+    combine(&costs)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn bilinear_by_hand_and_out_of_view() {
+        let r = Raster::from_vec(2, 2, vec![0.0, 1.0, 2.0, 3.0]).unwrap();
+        assert_eq!(bilinear(&r, 0.5, 0.5), Some(1.5));
+        assert_eq!(bilinear(&r, 1.0, 1.0), Some(3.0));
+        assert_eq!(bilinear(&r, 0.25, 0.0), Some(0.25));
+        assert_eq!(bilinear(&r, -0.01, 0.0), None);
+        assert_eq!(bilinear(&r, 0.0, 1.01), None);
+    }
+
+    #[test]
+    fn levels_span_the_depth_range() {
+        let l = InverseDepthLevels::new(0.5, 10.0, 20);
+        assert!((l.at(0) - 0.1).abs() < 1e-6 && (l.at(19) - 2.0).abs() < 1e-5);
+        assert!((l.position(0.1 + 3.0 * l.step) - 3.0).abs() < 1e-4);
+    }
+
+    #[test]
+    fn combination_caps_an_occluded_source() {
+        assert_eq!(combine(&[0.3]), 0.3);
+        // 1.4 is capped at 0.1 + 0.3: mean (0.1 + 0.4) / 2.
+        assert!((combine(&[0.1, 1.4]) - 0.25).abs() < 1e-6);
+        assert!((combine(&[0.2, 0.3]) - 0.25).abs() < 1e-6);
+        assert_eq!(combine(&[f32::INFINITY, 0.7]), 0.7);
+        assert_eq!(combine(&[f32::INFINITY]), INVALID_COST);
+    }
+}

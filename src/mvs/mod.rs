@@ -1,0 +1,422 @@
+//! The plane MVS stage: per-pixel plane parameters `p = n/e` of the target camera from a slanted
+//! plane sweep against one or more source views (paper §3.2, `planemvs_reference.md` §2–§4), with
+//! a training-free matching backend that runs in real time on a CPU.
+//!
+//! # Steps (timed separately, see [`MvsTimings`])
+//! 1. **features** — per-frame descriptors at `1/work_scale` resolution (standardised intensity),
+//!    cached by frame id ([`features`]).
+//! 2. **cost volume** — per-pixel matching cost on a dense inverse-depth grid against every source,
+//!    in-view samples only, occlusion-capped mean over sources ([`cost`]); then every slanted hypothesis' cost
+//!    at every pixel of the half-working-resolution grid ([`volume::plane_volume`]).
+//! 3. **aggregation** — edge-aware recursive filtering of each hypothesis' cost slice and the
+//!    soft-argmax (softmin with temperature) to plane parameters and a confidence ([`volume`]).
+//! 4. **refinement** — a coarse-to-fine residual sweep of perturbed continuous planes at working
+//!    resolution with edge-aware aggregation and a sub-level fit, so depth is not quantised by the
+//!    8-per-axis grid ([`refine`]).
+//! 5. **upsampling** — image-guided joint bilateral upsampling of the planes to full resolution and
+//!    the pixel-planar depth `D = −1/(pᵀK⁻¹x̃)` ([`upsample`]).
+//!
+//! The [`Matcher`] trait is the seam for other backends (the paper's learned network later): it
+//! takes a target and its sources and returns an [`MvsOutput`].
+
+pub mod cost;
+pub mod features;
+pub mod hypotheses;
+pub mod refine;
+pub mod upsample;
+pub mod volume;
+
+use crate::frame::PosedFrame;
+use crate::geometry::{Intrinsics, Pose};
+use crate::raster::{DepthMap, Raster};
+use cost::{InverseDepthLevels, SourceWarp};
+use features::{FeatureCache, FrameFeatures};
+use glam::Vec3;
+use hypotheses::{Hypotheses, HypothesisConfig};
+use refine::RefineConfig;
+use serde::{Deserialize, Serialize};
+use std::sync::Arc;
+use std::time::Instant;
+
+/// Why plane MVS could not run on a frame.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum MvsError {
+    /// No source view was given.
+    #[error("frame {frame_id}: no source view")]
+    NoSource {
+        /// Target frame id.
+        frame_id: u64,
+    },
+    /// A source does not have the target's image size.
+    #[error("frame {frame_id}: source {source_id} is {got:?} but the target is {expected:?}")]
+    SizeMismatch {
+        /// Target frame id.
+        frame_id: u64,
+        /// Source frame id.
+        source_id: u64,
+        /// Target size.
+        expected: (u32, u32),
+        /// Source size.
+        got: (u32, u32),
+    },
+    /// The image is too small for the working resolution.
+    #[error(
+        "frame {frame_id}: {width}×{height} is too small for 1/{work_scale} working resolution"
+    )]
+    TooSmall {
+        /// Frame id.
+        frame_id: u64,
+        /// Width.
+        width: u32,
+        /// Height.
+        height: u32,
+        /// Working scale.
+        work_scale: u32,
+    },
+    /// A setting is out of range.
+    #[error("invalid MVS setting `{field}`: {message}")]
+    Config {
+        /// The setting.
+        field: &'static str,
+        /// What is wrong.
+        message: String,
+    },
+}
+
+/// Settings of the training-free sweep. Defaults were chosen by measurement (see the module docs of
+/// `docs/MVS.md`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct MvsConfig {
+    /// Working resolution is `1 / work_scale` of the image. By default 4 (160×120 at 640×480).
+    pub work_scale: u32,
+    /// The coarse hypothesis volume runs at `1 / volume_pool` of the working resolution (by default
+    /// 2: 1/8 of the image, as in the paper).
+    pub volume_pool: u32,
+    /// Noise floor of the standardised-intensity descriptor, grey levels. By default 3.
+    pub descriptor_epsilon: f32,
+    /// Inverse-depth levels of the cost curves. By default 48 (32 loses accuracy, 64 gains none:
+    /// measured on synthetic rooms and the HoloLens sample).
+    pub levels: usize,
+    /// Nearest depth swept, metres. By default 0.3.
+    pub near_m: f32,
+    /// Farthest depth swept, metres. By default 12.
+    pub far_m: f32,
+    /// Slanted hypotheses (paper defaults: 8 per axis, 512).
+    pub hypotheses: HypothesisConfig,
+    /// Extra fronto-parallel hypotheses `p = (0, 0, −s)` at this many inverse depths spread over
+    /// the sweep range (0 = the paper's set only). By default 48: the 8-per-axis grid has only three
+    /// p_z values in the usual indoor range (−0.57, −0.21, 0.14), so without them a wall at 2.5 m
+    /// starts 30 % off, beyond what refinement can walk.
+    pub fronto_hypotheses: usize,
+    /// Softmin temperature of the soft-argmax, cost units. By default 0.002: the aggregated costs of
+    /// neighbouring hypotheses differ by ~0.01, and warmer softmins blend distant hypotheses
+    /// (0.04 → AbsRel 0.42 against 0.12 at 0.002 on a synthetic room).
+    pub temperature: f32,
+    /// Spatial scale of the edge-aware volume aggregation, coarse-grid pixels. By default 24.
+    pub aggregation_sigma_s: f32,
+    /// Range scale of the edge-aware aggregation, grey levels. By default 25.
+    pub aggregation_sigma_r: f32,
+    /// Continuous refinement.
+    pub refine: RefineConfig,
+    /// Range scale of the guided upsampling, grey levels. By default 10.
+    pub upsample_sigma_r: f32,
+    /// Frames whose features are cached. By default 32.
+    pub feature_cache: usize,
+}
+
+impl Default for MvsConfig {
+    fn default() -> Self {
+        Self {
+            work_scale: 4,
+            volume_pool: 2,
+            descriptor_epsilon: features::STD_EPSILON,
+            levels: 48,
+            near_m: 0.3,
+            far_m: 12.0,
+            hypotheses: HypothesisConfig::default(),
+            fronto_hypotheses: 48,
+            temperature: 0.002,
+            aggregation_sigma_s: 24.0,
+            aggregation_sigma_r: 25.0,
+            refine: RefineConfig::default(),
+            upsample_sigma_r: 10.0,
+            feature_cache: 32,
+        }
+    }
+}
+
+impl MvsConfig {
+    /// Checks ranges, naming the offending setting.
+    pub fn validate(&self) -> Result<(), MvsError> {
+        let bad = |field, message: String| Err(MvsError::Config { field, message });
+        if !(1..=16).contains(&self.work_scale) {
+            return bad(
+                "work_scale",
+                format!("must be 1..=16, got {}", self.work_scale),
+            );
+        }
+        if !(1..=8).contains(&self.volume_pool) {
+            return bad(
+                "volume_pool",
+                format!("must be 1..=8, got {}", self.volume_pool),
+            );
+        }
+        if self.levels < 4 {
+            return bad("levels", format!("need at least 4, got {}", self.levels));
+        }
+        if !(self.near_m > 0.0 && self.far_m > self.near_m) {
+            return bad(
+                "near_m/far_m",
+                format!(
+                    "need 0 < near < far, got {} and {}",
+                    self.near_m, self.far_m
+                ),
+            );
+        }
+        if self.hypotheses.per_axis == 0 {
+            return bad("hypotheses.per_axis", "must be ≥ 1".into());
+        }
+        if self.temperature.is_nan() || self.temperature <= 0.0 {
+            return bad(
+                "temperature",
+                format!("must be > 0, got {}", self.temperature),
+            );
+        }
+        Ok(())
+    }
+}
+
+/// Wall time of each step, milliseconds.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
+pub struct MvsTimings {
+    /// Descriptors (only frames not cached yet).
+    pub features_ms: f64,
+    /// Matching-cost curves against the warped sources (the dense sweep).
+    pub cost_volume_ms: f64,
+    /// The slanted-hypothesis volume with edge-aware aggregation, and the soft-argmax.
+    pub aggregation_ms: f64,
+    /// Continuous refinement.
+    pub refinement_ms: f64,
+    /// Upsampling and depth.
+    pub upsampling_ms: f64,
+    /// Everything.
+    pub total_ms: f64,
+}
+
+/// What plane MVS produces for one target frame.
+#[derive(Debug, Clone)]
+pub struct MvsOutput {
+    /// Target frame id.
+    pub frame_id: u64,
+    /// Working-resolution intrinsics.
+    pub work_intrinsics: Intrinsics,
+    /// Per-pixel planes `p = n/e` (target camera, 1/m) at working resolution.
+    pub planes_work: Raster<[f32; 3]>,
+    /// Per-pixel confidence in [0, 1] at working resolution.
+    pub confidence_work: Raster<f32>,
+    /// Per-pixel planes at full resolution.
+    pub planes: Raster<[f32; 3]>,
+    /// Per-pixel confidence at full resolution.
+    pub confidence: Raster<f32>,
+    /// Pixel-planar depth at full resolution, metres, 0 = invalid.
+    pub depth: DepthMap,
+    /// Step timings.
+    pub timings: MvsTimings,
+}
+
+/// A plane-MVS backend.
+pub trait Matcher: Send + Sync {
+    /// Short name for logs and reports.
+    fn name(&self) -> &'static str;
+    /// Per-pixel planes of `target` from `sources` (at least one, same image size).
+    fn estimate(&self, target: &PosedFrame, sources: &[&PosedFrame])
+    -> Result<MvsOutput, MvsError>;
+}
+
+/// The training-free slanted plane sweep (the default backend).
+pub struct SweepMatcher {
+    config: MvsConfig,
+    hypotheses: Vec<Vec3>,
+    cache: FeatureCache,
+}
+
+fn ms_since(t: Instant) -> f64 {
+    t.elapsed().as_secs_f64() * 1e3
+}
+
+impl SweepMatcher {
+    /// A matcher with the given settings.
+    pub fn new(config: MvsConfig) -> Result<Self, MvsError> {
+        config.validate()?;
+        let mut hypotheses: Vec<Vec3> = Hypotheses::new(&config.hypotheses)
+            .planes
+            .iter()
+            .map(|p| p.as_vec3())
+            .collect();
+        if config.fronto_hypotheses > 1 {
+            let levels =
+                InverseDepthLevels::new(config.near_m, config.far_m, config.fronto_hypotheses);
+            hypotheses.extend((0..levels.count).map(|l| Vec3::new(0.0, 0.0, -levels.at(l))));
+        }
+        Ok(Self {
+            config,
+            hypotheses,
+            cache: FeatureCache::new(config.feature_cache),
+        })
+    }
+
+    /// The settings.
+    pub fn config(&self) -> &MvsConfig {
+        &self.config
+    }
+
+    /// Cached features of a frame (computed if needed); the bool says whether they were computed.
+    pub fn features(&self, frame: &PosedFrame) -> (Arc<FrameFeatures>, bool) {
+        self.cache.get_or_compute(
+            frame,
+            self.config.work_scale,
+            self.config.descriptor_epsilon,
+        )
+    }
+
+    /// The inverse-depth levels in use.
+    pub fn levels(&self) -> InverseDepthLevels {
+        InverseDepthLevels::new(self.config.near_m, self.config.far_m, self.config.levels)
+    }
+}
+
+impl Matcher for SweepMatcher {
+    fn name(&self) -> &'static str {
+        "sweep"
+    }
+
+    fn estimate(
+        &self,
+        target: &PosedFrame,
+        sources: &[&PosedFrame],
+    ) -> Result<MvsOutput, MvsError> {
+        let cfg = &self.config;
+        let start = Instant::now();
+        if sources.is_empty() {
+            return Err(MvsError::NoSource {
+                frame_id: target.id,
+            });
+        }
+        let (w, h) = target.size();
+        let minimum = cfg.work_scale * cfg.volume_pool * 4;
+        if w < minimum || h < minimum {
+            return Err(MvsError::TooSmall {
+                frame_id: target.id,
+                width: w,
+                height: h,
+                work_scale: cfg.work_scale,
+            });
+        }
+        for s in sources {
+            if s.size() != (w, h) {
+                return Err(MvsError::SizeMismatch {
+                    frame_id: target.id,
+                    source_id: s.id,
+                    expected: (w, h),
+                    got: s.size(),
+                });
+            }
+        }
+        let mut timings = MvsTimings::default();
+
+        // 1. Features (cached per frame).
+        let t = Instant::now();
+        let (tf, _) = self.features(target);
+        let sf: Vec<Arc<FrameFeatures>> = sources.iter().map(|s| self.features(s).0).collect();
+        timings.features_ms = ms_since(t);
+
+        // 2. Cost curves at working resolution, then the hypothesis volume on the pooled grid.
+        let t = Instant::now();
+        let warps: Vec<SourceWarp> = sources
+            .iter()
+            .zip(&sf)
+            .map(|(s, f)| {
+                SourceWarp::new(
+                    &tf,
+                    f,
+                    &Pose::src_from_tgt(&s.world_from_cam, &target.world_from_cam),
+                )
+            })
+            .collect();
+        let curves = cost::cost_curves(&tf, &warps, self.levels());
+        let pooled = curves.pooled(cfg.volume_pool);
+        timings.cost_volume_ms = ms_since(t);
+
+        // 3. Every slanted hypothesis on the pooled grid, edge-aware aggregation, soft-argmax.
+        let t = Instant::now();
+        let k_vol = tf.intrinsics.downscaled(cfg.volume_pool);
+        let k_vol = Intrinsics {
+            width: pooled.width,
+            height: pooled.height,
+            ..k_vol
+        };
+        let rays_vol = volume::pixel_rays(&k_vol);
+        let guide_vol = features::box_downsample(&tf.grey, cfg.volume_pool);
+        let weights =
+            volume::EdgeWeights::new(&guide_vol, cfg.aggregation_sigma_s, cfg.aggregation_sigma_r);
+        let volume = volume::plane_volume(&pooled, &rays_vol, &self.hypotheses, &weights);
+        let sa = volume::soft_argmax(&volume, &self.hypotheses, cfg.temperature);
+        timings.aggregation_ms = ms_since(t);
+
+        // 4. Refinement at working resolution, initialised by upsampling the coarse planes.
+        let t = Instant::now();
+        let (init, init_conf) = upsample::upsample_planes(
+            &sa.planes,
+            &sa.confidence,
+            &guide_vol,
+            &tf.grey,
+            cfg.volume_pool,
+            cfg.upsample_sigma_r,
+        );
+        let mut planes: Vec<Vec3> = init
+            .as_slice()
+            .iter()
+            .map(|p| Vec3::from_array(*p))
+            .collect();
+        let rays_work = volume::pixel_rays(&tf.intrinsics);
+        let exact = |i: usize, s: f32| cost::pixel_cost(&tf, &warps, i, s);
+        let _costs = refine::refine(
+            &curves,
+            &rays_work,
+            &tf.grey,
+            &mut planes,
+            &exact,
+            &cfg.refine,
+        );
+        timings.refinement_ms = ms_since(t);
+
+        // 5. Upsampling to full resolution and pixel-planar depth.
+        let t = Instant::now();
+        let grey_full = features::grey_full(target);
+        let (planes_full, confidence_full) = upsample::upsample_planes(
+            &planes,
+            init_conf.as_slice(),
+            &tf.grey,
+            &grey_full,
+            cfg.work_scale,
+            cfg.upsample_sigma_r,
+        );
+        let depth = upsample::depth_from_planes(&planes_full, &target.intrinsics);
+        timings.upsampling_ms = ms_since(t);
+        timings.total_ms = ms_since(start);
+
+        let (ww, wh) = tf.grey.size();
+        Ok(MvsOutput {
+            frame_id: target.id,
+            work_intrinsics: tf.intrinsics,
+            planes_work: Raster::from_vec(ww, wh, planes.iter().map(|p| p.to_array()).collect())
+                .expect("planes sized like the working grid"),
+            confidence_work: init_conf,
+            planes: planes_full,
+            confidence: confidence_full,
+            depth,
+            timings,
+        })
+    }
+}

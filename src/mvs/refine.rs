@@ -1,0 +1,348 @@
+//! Continuous refinement of per-pixel planes beyond the coarse hypothesis grid (whose z step is
+//! 0.36 m⁻¹): a coarse-to-fine *residual* slanted sweep.
+//!
+//! Each stage perturbs every pixel's current plane in a fixed set of ways — inverse depth scaled by
+//! `1 ± δ`, normal tilted by `±α` about two tangent axes — reads each candidate's cost at the pixel
+//! from the working-resolution cost curves, aggregates every candidate's cost slice with the same
+//! edge-aware filter as the coarse volume (so uniform, textureless regions take the plane that fits
+//! their textured borders), and keeps the best candidate per pixel. δ and α halve per stage; the last
+//! step searches quarter-level offsets with the exact warp. The filter carries
+//! good planes across regions, which is the propagation; every step is a pure function of the
+//! previous one, so the result is deterministic. A final quarter-level search evaluates the exact
+//! warped cost (not the curves) so depth is not limited by the level spacing, and a local
+//! least-squares fit of each pixel's plane to its neighbours' inverse depths sets the orientation.
+
+use super::cost::CostCurves;
+use super::volume::{
+    EdgeWeights, LANES, Lane, OUT_OF_RANGE_COST, UNSEEN_COST, curve_confidence, hypothesis_cost,
+};
+use glam::Vec3;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+/// Refinement settings.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct RefineConfig {
+    /// Residual stages. By default 4.
+    pub stages: usize,
+    /// First stage's relative inverse-depth step δ. By default 0.12 (then 0.06, 0.03, …).
+    pub depth_step: f32,
+    /// First stage's normal tilt α, radians. By default 0.25 (then halved).
+    pub tilt: f32,
+    /// Spatial scale of the edge-aware aggregation, working-resolution pixels. By default 24.
+    pub sigma_s: f32,
+    /// Range scale of the edge-aware aggregation, grey levels. By default 25.
+    pub sigma_r: f32,
+}
+
+impl Default for RefineConfig {
+    fn default() -> Self {
+        Self {
+            stages: 4,
+            depth_step: 0.12,
+            tilt: 0.25,
+            sigma_s: 24.0,
+            sigma_r: 25.0,
+        }
+    }
+}
+
+/// A perturbation of a plane: scale of the centre's inverse depth and tilt along the two image-plane
+/// directions orthogonal to the pixel's ray.
+#[derive(Debug, Clone, Copy)]
+struct Perturbation {
+    depth: f32,
+    tilt_a: f32,
+    tilt_b: f32,
+}
+
+/// Per-pixel unit vectors orthogonal to the ray: adding `t ⟂ r` to p keeps `pᵀr` (the centre's
+/// inverse depth) and tilts the plane by about `|t| / |p|` radians.
+fn tangents(rays: &[Vec3]) -> Vec<(Vec3, Vec3)> {
+    rays.iter()
+        .map(|r| {
+            let a = r.cross(Vec3::Y).try_normalize().unwrap_or(Vec3::X);
+            let b = r.cross(a).try_normalize().unwrap_or(Vec3::Y);
+            (a, b)
+        })
+        .collect()
+}
+
+#[inline]
+fn perturb(p: Vec3, tangent: (Vec3, Vec3), k: Perturbation) -> Vec3 {
+    let len = p.length();
+    (p + (tangent.0 * k.tilt_a + tangent.1 * k.tilt_b) * len) * k.depth
+}
+
+/// The edge-aware filter with the per-pixel curve confidence it weighs costs by.
+struct Aggregator {
+    weights: EdgeWeights,
+    confidence: Vec<f32>,
+    norm: Vec<f32>,
+}
+
+/// Offsets (in levels) of the final direct-warp search: quarter-level steps over ±0.75 level.
+const FINE_OFFSETS: [f32; 7] = [-0.75, -0.5, -0.25, 0.0, 0.25, 0.5, 0.75];
+/// Index of the zero offset.
+const CENTRE: usize = 3;
+
+impl Aggregator {
+    /// As [`Aggregator::costs`], with the exact per-pixel cost `exact(pixel, inverse depth)`.
+    fn exact_costs(
+        &self,
+        exact: &(dyn Fn(usize, f32) -> f32 + Sync),
+        rays: &[Vec3],
+        lanes: usize,
+        candidate: impl Fn(usize, usize) -> Vec3 + Sync,
+    ) -> Vec<Lane> {
+        let mut slice: Vec<Lane> = (0..rays.len())
+            .into_par_iter()
+            .map(|i| {
+                let mut c = [0.0f32; LANES];
+                for (l, v) in c.iter_mut().enumerate().take(lanes) {
+                    let s = -candidate(i, l).dot(rays[i]);
+                    let cost = if s > 0.0 {
+                        exact(i, s)
+                    } else {
+                        OUT_OF_RANGE_COST
+                    };
+                    *v = if cost < super::cost::INVALID_THRESHOLD {
+                        cost
+                    } else {
+                        UNSEEN_COST
+                    };
+                }
+                c
+            })
+            .collect();
+        self.weights
+            .filter_weighted_lanes(&mut slice, &self.confidence, &self.norm);
+        slice
+    }
+
+    /// Aggregated costs of up to [`LANES`] candidate planes per pixel: `candidate(i, lane)` is the
+    /// plane of lane `lane` at pixel i (`None` for unused lanes).
+    fn costs(
+        &self,
+        curves: &CostCurves,
+        rays: &[Vec3],
+        lanes: usize,
+        candidate: impl Fn(usize, usize) -> Vec3 + Sync,
+    ) -> Vec<Lane> {
+        let mut slice: Vec<Lane> = (0..rays.len())
+            .into_par_iter()
+            .map(|i| {
+                let mut c = [0.0f32; LANES];
+                for (l, v) in c.iter_mut().enumerate().take(lanes) {
+                    *v = hypothesis_cost(curves, i, -candidate(i, l).dot(rays[i]));
+                }
+                c
+            })
+            .collect();
+        self.weights
+            .filter_weighted_lanes(&mut slice, &self.confidence, &self.norm);
+        slice
+    }
+}
+
+/// Refines `planes` (one per pixel of the curves' grid, target camera) in place. `guide` is the
+/// working-resolution grey image; `exact(pixel, s)` is the direct-warp matching cost at inverse
+/// depth `s` ([`super::cost::pixel_cost`]). Returns the aggregated cost of the final plane per pixel.
+pub fn refine(
+    curves: &CostCurves,
+    rays: &[Vec3],
+    guide: &crate::raster::Raster<f32>,
+    planes: &mut [Vec3],
+    exact: &(dyn Fn(usize, f32) -> f32 + Sync),
+    config: &RefineConfig,
+) -> Vec<f32> {
+    let weights = EdgeWeights::new(guide, config.sigma_s, config.sigma_r);
+    let confidence = curve_confidence(curves);
+    let norm = weights.normaliser(&confidence);
+    let agg = Aggregator {
+        weights,
+        confidence,
+        norm,
+    };
+    let tangents = tangents(rays);
+    for stage in 0..config.stages {
+        let scale = 0.5f32.powi(stage as i32);
+        let (d, t) = (config.depth_step * scale, config.tilt * scale);
+        let mut perturbations = Vec::new();
+        for depth in [1.0 - d, 1.0, 1.0 + d] {
+            for (ta, tb) in [(0.0, 0.0), (t, 0.0), (-t, 0.0), (0.0, t), (0.0, -t)] {
+                perturbations.push(Perturbation {
+                    depth,
+                    tilt_a: ta,
+                    tilt_b: tb,
+                });
+            }
+        }
+        let current: &[Vec3] = planes;
+        let blocks: Vec<Vec<Lane>> = perturbations
+            .chunks(LANES)
+            .map(|ks| {
+                agg.costs(curves, rays, ks.len(), |i, l| {
+                    perturb(current[i], tangents[i], ks[l])
+                })
+            })
+            .collect();
+        let best: Vec<Vec3> = (0..planes.len())
+            .into_par_iter()
+            .map(|i| {
+                let mut best = (f32::INFINITY, 0usize);
+                for (k, _) in perturbations.iter().enumerate() {
+                    let c = blocks[k / LANES][i][k % LANES];
+                    if c < best.0 {
+                        best = (c, k);
+                    }
+                }
+                perturb(current[i], tangents[i], perturbations[best.1])
+            })
+            .collect();
+        planes.copy_from_slice(&best);
+    }
+    // Sub-level search by direct warping: the curves sample inverse depth about one pixel of
+    // disparity apart, too coarse for the narrow cost minimum of fine texture. Scale each pixel's
+    // plane so the centre moves by fractions of a level, evaluate the exact warped cost there,
+    // aggregate, take the best offset and fit a parabola through its neighbours.
+    let current: &[Vec3] = planes;
+    let step = curves.levels.step;
+    let scaled = |i: usize, offset: f32| {
+        let p = current[i];
+        let s = -p.dot(rays[i]);
+        if s <= 0.0 {
+            p
+        } else {
+            p * ((s + offset * step) / s)
+        }
+    };
+    let c = agg.exact_costs(exact, rays, FINE_OFFSETS.len(), |i, l| {
+        scaled(i, FINE_OFFSETS[l])
+    });
+    let polished: Vec<(Vec3, f32)> = (0..planes.len())
+        .into_par_iter()
+        .map(|i| {
+            let costs = &c[i][..FINE_OFFSETS.len()];
+            let (k, &ck) = costs
+                .iter()
+                .enumerate()
+                .min_by(|a, b| a.1.total_cmp(b.1))
+                .unwrap_or((CENTRE, &costs[CENTRE]));
+            if k == 0 || k == FINE_OFFSETS.len() - 1 {
+                return (scaled(i, FINE_OFFSETS[k]), ck);
+            }
+            let (cm, cp) = (costs[k - 1], costs[k + 1]);
+            let denom = cm - 2.0 * ck + cp;
+            let frac = if denom > 1e-9 {
+                (0.5 * (cm - cp) / denom).clamp(-0.5, 0.5)
+            } else {
+                0.0
+            };
+            let spacing = FINE_OFFSETS[1] - FINE_OFFSETS[0];
+            (scaled(i, FINE_OFFSETS[k] + frac * spacing), ck)
+        })
+        .collect();
+    let mut out = Vec::with_capacity(planes.len());
+    for (i, (p, cost)) in polished.into_iter().enumerate() {
+        planes[i] = p;
+        out.push(cost);
+    }
+    fit_local_planes(rays, guide, planes, config.sigma_r);
+    out
+}
+
+/// Window of the local plane fit: 7×7 taps two pixels apart (a 13×13 footprint).
+const FIT_RADIUS: i32 = 6;
+const FIT_STRIDE: usize = 2;
+/// Neighbours whose inverse depth differs from the centre's by more than this fraction belong to
+/// another surface and are left out of the fit.
+const FIT_DEPTH_GATE: f32 = 0.08;
+
+/// Re-estimates each pixel's plane orientation from its neighbours' inverse depths. The residual
+/// sweep scores every candidate at its own pixel, so it refines depth but cannot see a tilt; a
+/// plane's inverse depth is linear in the ray (`s = −pᵀr`), so a weighted linear least-squares fit
+/// of p to the neighbours' `(r, s)` (edge-aware weights, same-surface gate) gives the orientation.
+/// The fitted plane is then scaled to keep the pixel's own refined depth.
+fn fit_local_planes(
+    rays: &[Vec3],
+    guide: &crate::raster::Raster<f32>,
+    planes: &mut [Vec3],
+    gamma: f32,
+) {
+    let (w, h) = (guide.width() as i32, guide.height() as i32);
+    let g = guide.as_slice();
+    let inv: Vec<f32> = planes.iter().zip(rays).map(|(p, r)| -p.dot(*r)).collect();
+    let fitted: Vec<Vec3> = (0..planes.len())
+        .into_par_iter()
+        .map(|i| {
+            let (x, y) = (i as i32 % w, i as i32 / w);
+            let s0 = inv[i];
+            if s0 <= 0.0 {
+                return planes[i];
+            }
+            // Normal equations of min Σ w (rᵀp + s)²: (Σ w r rᵀ) p = −Σ w s r.
+            let (mut a, mut b, mut n) = ([[0.0f32; 3]; 3], Vec3::ZERO, 0usize);
+            for dy in (-FIT_RADIUS..=FIT_RADIUS).step_by(FIT_STRIDE) {
+                for dx in (-FIT_RADIUS..=FIT_RADIUS).step_by(FIT_STRIDE) {
+                    let (xx, yy) = (x + dx, y + dy);
+                    if xx < 0 || yy < 0 || xx >= w || yy >= h {
+                        continue;
+                    }
+                    let j = (yy * w + xx) as usize;
+                    let s = inv[j];
+                    if s <= 0.0 || (s - s0).abs() > FIT_DEPTH_GATE * s0 {
+                        continue;
+                    }
+                    let wt = (-(g[j] - g[i]).abs() / gamma).exp();
+                    let r = rays[j];
+                    let ra = r.to_array();
+                    for (row, ar) in a.iter_mut().zip(ra) {
+                        for (v, ac) in row.iter_mut().zip(ra) {
+                            *v += wt * ar * ac;
+                        }
+                    }
+                    b -= r * (wt * s);
+                    n += 1;
+                }
+            }
+            if n < 8 {
+                return planes[i];
+            }
+            let m = glam::Mat3::from_cols_array_2d(&a);
+            if m.determinant().abs() < 1e-12 {
+                return planes[i];
+            }
+            let p = m.inverse() * b;
+            let sp = -p.dot(rays[i]);
+            if !(sp > 0.0 && p.is_finite()) {
+                return planes[i];
+            }
+            p * (s0 / sp)
+        })
+        .collect();
+    planes.copy_from_slice(&fitted);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn perturbation_keeps_the_centre_depth_when_only_tilting() {
+        let ray = Vec3::new(0.05, 0.02, 1.0);
+        let p = Vec3::new(0.1, 0.2, -0.5);
+        let q = perturb(
+            p,
+            tangents(&[ray])[0],
+            Perturbation {
+                depth: 1.0,
+                tilt_a: 0.2,
+                tilt_b: -0.1,
+            },
+        );
+        assert!((p.dot(ray) - q.dot(ray)).abs() < 1e-5);
+        assert!((p.normalize_or_zero() - q.normalize_or_zero()).length() > 0.05);
+    }
+}

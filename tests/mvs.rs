@@ -1,0 +1,265 @@
+use glam::DVec3;
+use planemvs::geometry::{CamPlane, Intrinsics, Pose};
+use planemvs::mvs::{Matcher, MvsConfig, SweepMatcher};
+use planemvs::synth::render::{RenderOptions, Renderer};
+use planemvs::synth::scene::{Face, Rect, Scene};
+use planemvs::synth::texture::Texture;
+use planemvs::synth::trajectory::look_pose;
+use planemvs::{PlaneClass, PosedFrame};
+
+/// A scene of one textured rectangle `rect` (and nothing else).
+fn single_face_scene(rect: Rect, texture: Texture) -> Scene {
+    Scene {
+        size: DVec3::new(10.0, 10.0, 10.0),
+        faces: vec![Face {
+            rect,
+            plane_id: 1,
+            class: Some(PlaneClass::Wall),
+            texture,
+        }],
+        primitives: vec![],
+        lights: vec![],
+        ambient: 1.0,
+        footprints: vec![],
+        points_of_interest: vec![],
+    }
+}
+
+fn frame(renderer: &Renderer, k: &Intrinsics, pose: Pose, id: u64) -> PosedFrame {
+    let r = renderer.render(k, &pose, id, &RenderOptions::default());
+    PosedFrame::new(id, id as i64, r.rgb, Some(r.depth), *k, pose).unwrap()
+}
+
+fn k() -> Intrinsics {
+    Intrinsics::new(577.0, 577.0, 319.5, 239.5, 640, 480).unwrap()
+}
+
+#[test]
+fn textured_fronto_parallel_plane_is_recovered_within_one_percent() {
+    // A poster wall 2.5 m in front of a camera looking along world +x; the source is 0.1 m to the side.
+    let rect = Rect {
+        corner: DVec3::new(2.5, -4.0, -3.0),
+        u: DVec3::Y,
+        v: DVec3::Z,
+        width: 8.0,
+        height: 6.0,
+    };
+    let texture = Texture::Grain {
+        colour: [0.5, 0.45, 0.4],
+        amplitude: 0.35,
+        scale: 0.03,
+        seed: 7,
+    };
+    let renderer = Renderer::new(single_face_scene(rect, texture));
+    let tgt = look_pose(DVec3::ZERO, DVec3::X, 0.0);
+    let src = look_pose(DVec3::new(0.0, 0.1, 0.0), DVec3::X, 0.0);
+    let (ft, fs) = (
+        frame(&renderer, &k(), tgt, 0),
+        frame(&renderer, &k(), src, 1),
+    );
+    let matcher = SweepMatcher::new(MvsConfig::default()).unwrap();
+    let out = matcher.estimate(&ft, &[&fs]).unwrap();
+    let gt = ft.depth.as_ref().unwrap();
+    let mut errs: Vec<f32> = Vec::new();
+    // Interior pixels (the border columns see the plane in the source only partly).
+    for y in 40..440 {
+        for x in 60..580 {
+            let (d, g) = (*out.depth.get(x, y), *gt.get(x, y));
+            errs.push(if d > 0.0 { (d - g).abs() / g } else { 1.0 });
+        }
+    }
+    errs.sort_by(f32::total_cmp);
+    let median = errs[errs.len() / 2];
+    let p90 = errs[errs.len() * 9 / 10];
+    eprintln!("fronto: median rel err {median:.4}, p90 {p90:.4}");
+    assert!(median < 0.01, "median relative error {median}");
+    // The plane parameters themselves: p = (0, 0, −1/2.5). Measured: the local orientation fit
+    // leaves ~10° of tilt noise per pixel ((−0.05, 0.04, −0.40) at the centre), so allow 15°.
+    let p = CamPlane {
+        p: glam::Vec3::from_array(*out.planes_work.get(80, 60)).as_dvec3(),
+    };
+    let truth = CamPlane::fronto_parallel(2.5);
+    assert!(
+        p.normal_angle(&truth).to_degrees() < 15.0,
+        "{p:?} vs {truth:?}"
+    );
+    assert!((p.distance() - 2.5).abs() < 0.05 * 2.5);
+}
+
+#[test]
+fn the_dense_sweep_agrees_with_the_direct_homography_warp_at_every_level() {
+    use planemvs::mvs::cost::{InverseDepthLevels, SourceWarp, cost_curves, reference_plane_cost};
+    use planemvs::mvs::features::compute;
+    let seq = planemvs::synth::SynthSequence::new(planemvs::synth::SynthConfig::new(3, 30));
+    use planemvs::dataset::FrameSource;
+    let (t, s) = (seq.read(20).unwrap(), seq.read(13).unwrap());
+    let (ft, fs) = (compute(&t, 4, 3.0), compute(&s, 4, 3.0));
+    let rel = Pose::src_from_tgt(&s.world_from_cam, &t.world_from_cam);
+    let levels = InverseDepthLevels::new(0.3, 12.0, 48);
+    let curves = cost_curves(&ft, &[SourceWarp::new(&ft, &fs, &rel)], levels);
+    let mut compared = 0;
+    for (u, v) in [(10u32, 10u32), (80, 60), (150, 100), (40, 90)] {
+        for level in [0usize, 7, 20, 47] {
+            // A fronto-parallel plane through level ℓ at this pixel: p = (0, 0, −s_ℓ).
+            let p = glam::DVec3::new(0.0, 0.0, -f64::from(levels.at(level)));
+            let direct = reference_plane_cost(&ft, &[(&fs, rel)], p, u, v);
+            let i = (v * ft.grey.width() + u) as usize;
+            let swept = curves.data[i * levels.count + level];
+            if direct.is_finite() && direct < 1e5 {
+                // f64 homography vs f32 incremental warp: positions agree to ~1e-4 px.
+                assert!(
+                    (direct - swept).abs() < 2e-3,
+                    "({u},{v}) level {level}: {direct} vs {swept}"
+                );
+                compared += 1;
+            } else {
+                assert!(
+                    swept >= planemvs::mvs::cost::INVALID_THRESHOLD,
+                    "out of view in both"
+                );
+            }
+        }
+    }
+    assert!(compared >= 10);
+}
+
+#[test]
+fn the_warp_of_a_known_plane_moves_a_known_pixel_to_the_right_place() {
+    use planemvs::mvs::hypotheses::{Hypotheses, HypothesisConfig};
+    // Source 0.1 m to the camera's right (world −y for a camera looking along +x), plane at 2 m:
+    // disparity f·b/Z = 577·0.1/2 = 28.85 px to the left.
+    let tgt = look_pose(DVec3::ZERO, DVec3::X, 0.0);
+    let src = look_pose(DVec3::new(0.0, -0.1, 0.0), DVec3::X, 0.0);
+    let rel = Pose::src_from_tgt(&src, &tgt);
+    let h = CamPlane::fronto_parallel(2.0).homography(&k(), &k(), &rel);
+    let y = h * DVec3::new(400.0, 100.0, 1.0);
+    assert!((y.x / y.z - (400.0 - 28.85)).abs() < 1e-9 && (y.y / y.z - 100.0).abs() < 1e-9);
+    // Every hypothesis' homography equals H(p) from geometry.
+    let hyps = Hypotheses::new(&HypothesisConfig::default());
+    let hs = hyps.homographies(&k(), &k(), &rel);
+    assert_eq!(hs.len(), 512);
+    let direct = planemvs::geometry::plane::homography(hyps.planes[100], &k(), &k(), &rel);
+    assert!(hs[100].abs_diff_eq(direct, 1e-12));
+}
+
+#[test]
+fn a_frame_reused_as_a_source_costs_no_new_features() {
+    let seq = planemvs::synth::SynthSequence::new(
+        planemvs::synth::SynthConfig::new(3, 30).with_size(320, 240),
+    );
+    use planemvs::dataset::FrameSource;
+    let frames: Vec<_> = [10usize, 3, 17]
+        .iter()
+        .map(|&i| seq.read(i).unwrap())
+        .collect();
+    let m = SweepMatcher::new(MvsConfig::default()).unwrap();
+    assert!(m.features(&frames[1]).1, "first use computes");
+    assert!(!m.features(&frames[1]).1, "second use is cached");
+    m.estimate(&frames[0], &[&frames[1], &frames[2]]).unwrap();
+    assert!(!m.features(&frames[0]).1 && !m.features(&frames[2]).1);
+}
+
+/// Per GT plane with ≥ `min_px` working-resolution pixels: (plane id, class, normal angle error in
+/// degrees, relative depth error at the plane's middle pixel) of the median predicted plane.
+fn plane_errors(
+    seed: u64,
+    target: usize,
+    sources: &[usize],
+    min_px: usize,
+) -> Vec<(u16, PlaneClass, f64, f64)> {
+    use planemvs::dataset::FrameSource;
+    let seq = planemvs::synth::SynthSequence::new(planemvs::synth::SynthConfig::new(seed, 40));
+    let t = seq.read(target).unwrap();
+    let s: Vec<_> = sources.iter().map(|&i| seq.read(i).unwrap()).collect();
+    let refs: Vec<&PosedFrame> = s.iter().collect();
+    let out = SweepMatcher::new(MvsConfig::default())
+        .unwrap()
+        .estimate(&t, &refs)
+        .unwrap();
+    let gt = seq.ground_truth(target).unwrap().unwrap();
+    let visible = seq.visible_planes(target).unwrap();
+    let planes = seq.world_planes().unwrap().to_vec();
+    let k = t.intrinsics;
+    let mut result = Vec::new();
+    for (id, truth) in visible {
+        // Pixels of this plane at full resolution, subsampled.
+        let mut ps: Vec<(u32, u32, glam::Vec3)> = Vec::new();
+        for y in (0..k.height).step_by(4) {
+            for x in (0..k.width).step_by(4) {
+                if *gt.instances.get(x, y) == id {
+                    ps.push((x, y, glam::Vec3::from_array(*out.planes.get(x, y))));
+                }
+            }
+        }
+        if ps.len() < min_px {
+            continue;
+        }
+        // Component-wise median plane over the instance (robust pooling).
+        let med = |c: usize| {
+            let mut v: Vec<f32> = ps.iter().map(|p| p.2[c]).collect();
+            v.sort_by(f32::total_cmp);
+            f64::from(v[v.len() / 2])
+        };
+        let pred = CamPlane {
+            p: glam::DVec3::new(med(0), med(1), med(2)),
+        };
+        let angle = pred.normal_angle(&truth).to_degrees();
+        let (x, y, _) = ps[ps.len() / 2];
+        let (dp, dt) = (
+            pred.depth_at(&k, f64::from(x), f64::from(y)),
+            truth.depth_at(&k, f64::from(x), f64::from(y)),
+        );
+        let rel = match (dp, dt) {
+            (Some(a), Some(b)) => (a - b).abs() / b,
+            _ => 1.0,
+        };
+        let class = planes.iter().find(|q| q.id == id).map(|q| q.class).unwrap();
+        result.push((id, class, angle, rel));
+    }
+    result
+}
+
+#[test]
+fn synthetic_pairs_recover_the_gt_planes_textureless_walls_included() {
+    let mut errors = Vec::new();
+    for (seed, target, sources) in [
+        (3u64, 20usize, [13usize, 27usize]),
+        (0, 25, [18, 32]),
+        (6, 20, [12, 28]),
+    ] {
+        errors.extend(plane_errors(seed, target, &sources, 400));
+    }
+    for e in &errors {
+        eprintln!(
+            "plane {:>3} {:<18} normal {:5.1}°  depth {:5.1}%",
+            e.0,
+            e.1.name(),
+            e.2,
+            100.0 * e.3
+        );
+    }
+    assert!(errors.len() >= 8, "{} planes", errors.len());
+    // Bounds from measurement (3 synthetic pairs, 20 planes ≥ 400 px, default settings, 2026-12-12):
+    // median depth error 4.5 %, median normal error 19°; textureless walls are the weak spot
+    // (4–32 % depth error).
+    let median = |mut v: Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    let depth_med = median(errors.iter().map(|e| e.3).collect());
+    let normal_med = median(errors.iter().map(|e| e.2).collect());
+    eprintln!(
+        "median depth error {:.1} %, median normal error {normal_med:.1}°",
+        100.0 * depth_med
+    );
+    assert!(depth_med < 0.07, "median depth error {depth_med}");
+    assert!(normal_med < 25.0, "median normal error {normal_med}");
+    let walls: Vec<f64> = errors
+        .iter()
+        .filter(|e| e.1 == PlaneClass::Wall)
+        .map(|e| e.3)
+        .collect();
+    assert!(walls.len() >= 3);
+    let wall_med = median(walls);
+    assert!(wall_med < 0.25, "median wall depth error {wall_med}");
+}
