@@ -10,9 +10,13 @@ pub mod eval;
 pub mod frame;
 pub mod geometry;
 pub mod mvs;
+pub mod pipeline;
 pub mod raster;
 pub mod select;
 pub mod synth;
+pub mod transport;
+#[cfg(feature = "rerun")]
+pub mod viz;
 
 // Public items:
 pub use classes::PlaneClass;

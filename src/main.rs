@@ -3,8 +3,14 @@
 use anyhow::{Context, Result, bail};
 use clap::{Args, Parser, Subcommand};
 use planemvs::dataset::{self, Layout, OpenOptions, RecordingWriter, Summary, WriterOptions};
+use planemvs::pipeline::ingest::{self, Rate, SubscribeOptions};
+use planemvs::pipeline::{Pipeline, PipelineConfig, RunStats, Sink};
+use planemvs::transport::{Delivery, FramePublisher};
+use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Duration;
 
 #[derive(Parser)]
 #[command(
@@ -72,6 +78,79 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Play a recording through the streaming pipeline in-process (the main job).
+    Run {
+        /// Recording to play (any supported layout).
+        #[arg(default_value = "recordings/synth_room1")]
+        path: PathBuf,
+        #[command(flatten)]
+        rerun: RerunArgs,
+        #[command(flatten)]
+        pipe: PipeArgs,
+        /// Playback speed: a factor of the recorded rate, or `max`.
+        #[arg(long, default_value = "1.0")]
+        rate: Rate,
+        /// Play at most this many frames.
+        #[arg(long)]
+        frames: Option<usize>,
+    },
+    /// Publish a recording over shared memory (iceoryx2) for `serve` or any subscriber.
+    Publish {
+        /// Recording to publish.
+        path: PathBuf,
+        /// Stream name (services `planemvs/<name>/…`).
+        #[arg(long, default_value = "default")]
+        service: String,
+        /// Playback speed: a factor of the recorded rate, or `max`.
+        #[arg(long, default_value = "1.0")]
+        rate: Rate,
+        /// Lossless delivery (the subscriber must use it too).
+        #[arg(long)]
+        lossless: bool,
+        /// Publish the recording this many times (ids and timestamps continue).
+        #[arg(long, default_value_t = 1)]
+        repeat: usize,
+        /// Seconds to wait for a subscriber before publishing (lossless mode always waits).
+        #[arg(long, default_value_t = 10.0)]
+        wait_subscriber: f64,
+    },
+    /// Subscribe to a shared-memory frame stream and process it live until Ctrl-C.
+    Serve {
+        /// Stream name.
+        #[arg(long, default_value = "default")]
+        service: String,
+        #[command(flatten)]
+        rerun: RerunArgs,
+        #[command(flatten)]
+        pipe: PipeArgs,
+        /// Stop after this many publisher streams have ended.
+        #[arg(long)]
+        streams: Option<u64>,
+        /// Stop after this many frames.
+        #[arg(long)]
+        max_frames: Option<u64>,
+    },
+    /// Measure the pipeline on a recording published over shared memory from a second thread.
+    Bench {
+        /// Recording to publish.
+        #[arg(default_value = "recordings/synth_room1")]
+        path: PathBuf,
+        /// Playback speed: a factor of the recorded rate, or `max`.
+        #[arg(long, default_value = "1.0")]
+        rate: Rate,
+        /// Lossless delivery and processing (default: real time, latest wins).
+        #[arg(long)]
+        lossless: bool,
+        /// Publish the recording this many times.
+        #[arg(long, default_value_t = 1)]
+        repeat: usize,
+        /// Measure only the shared-memory hand-off (no pipeline stages).
+        #[arg(long)]
+        transport_only: bool,
+        /// Print one JSON object.
+        #[arg(long)]
+        json: bool,
+    },
     /// Render a synthetic piecewise-planar room with exact ground truth into a recording.
     Synth {
         /// Scene and trajectory seed.
@@ -125,6 +204,142 @@ impl SourceArgs {
         )
         .with_context(|| format!("opening {}", self.path.display()))
     }
+}
+
+/// Where Rerun output goes.
+#[derive(Args)]
+struct RerunArgs {
+    /// Write the Rerun recording to this `.rrd` file.
+    #[arg(long)]
+    rrd: Option<PathBuf>,
+    /// Stream to a running Rerun viewer instead (e.g. rerun+http://127.0.0.1:9876/proxy).
+    #[arg(long)]
+    connect: Option<String>,
+    /// Log images (colour, depth) only every N-th frame.
+    #[arg(long, default_value_t = 1)]
+    image_every: u64,
+}
+
+/// Pipeline behaviour shared by `run` and `serve`.
+#[derive(Args)]
+struct PipeArgs {
+    /// Process every frame (default: real time, latest wins at the expensive stages).
+    #[arg(long)]
+    lossless: bool,
+    /// Also publish per-frame results on shared memory stream `<name>`.
+    #[arg(long)]
+    publish_results: Option<String>,
+    /// Print the run statistics as one JSON object.
+    #[arg(long)]
+    json: bool,
+}
+
+impl PipeArgs {
+    fn config(&self) -> PipelineConfig {
+        if self.lossless {
+            PipelineConfig::lossless()
+        } else {
+            PipelineConfig::realtime()
+        }
+    }
+}
+
+fn sinks(rerun: &RerunArgs, pipe: &PipeArgs) -> Result<Vec<Box<dyn Sink>>> {
+    let mut sinks: Vec<Box<dyn Sink>> = Vec::new();
+    #[cfg(feature = "rerun")]
+    {
+        let target = match (&rerun.rrd, &rerun.connect) {
+            (_, Some(url)) => Some(planemvs::viz::RerunTarget::Connect(url.clone())),
+            (Some(path), None) => Some(planemvs::viz::RerunTarget::File(path.clone())),
+            (None, None) => None,
+        };
+        if let Some(t) = target {
+            if let planemvs::viz::RerunTarget::File(p) = &t
+                && let Some(dir) = p.parent().filter(|d| !d.as_os_str().is_empty())
+            {
+                std::fs::create_dir_all(dir)
+                    .with_context(|| format!("creating {}", dir.display()))?;
+            }
+            sinks.push(Box::new(
+                planemvs::viz::RerunSink::new(&t, rerun.image_every).map_err(anyhow::Error::msg)?,
+            ));
+        }
+    }
+    #[cfg(not(feature = "rerun"))]
+    if rerun.rrd.is_some() || rerun.connect.is_some() {
+        bail!("this build has no Rerun support (built without the `rerun` feature)");
+    }
+    if let Some(name) = &pipe.publish_results {
+        sinks.push(Box::new(
+            planemvs::pipeline::sinks::ResultSink::new(name).map_err(anyhow::Error::msg)?,
+        ));
+    }
+    Ok(sinks)
+}
+
+/// Set by Ctrl-C / SIGTERM: sources stop, the pipeline drains and sinks flush.
+static STOP: AtomicBool = AtomicBool::new(false);
+
+fn install_stop_handler() {
+    if let Err(e) = ctrlc::set_handler(|| STOP.store(true, Ordering::Relaxed)) {
+        eprintln!("warning: cannot install the Ctrl-C handler: {e}");
+    }
+}
+
+fn progress_bar(len: Option<u64>, quiet: bool) -> indicatif::ProgressBar {
+    if quiet || !std::io::stderr().is_terminal() {
+        return indicatif::ProgressBar::hidden();
+    }
+    match len {
+        Some(n) => indicatif::ProgressBar::new(n),
+        None => indicatif::ProgressBar::new_spinner(),
+    }
+}
+
+fn print_stats(stats: &RunStats, extra: serde_json::Value, json: bool) -> Result<()> {
+    if json {
+        let mut v = serde_json::to_value(stats)?;
+        if let (Some(o), Some(e)) = (v.as_object_mut(), extra.as_object()) {
+            for (k, x) in e {
+                o.insert(k.clone(), x.clone());
+            }
+        }
+        println!("{v}");
+        return Ok(());
+    }
+    println!(
+        "stages           {} (not available yet: {})",
+        stats.stages.join(" → "),
+        stats.stages_not_available.join(", ")
+    );
+    println!(
+        "frames           {} in, {} processed, {} skipped (real-time policy), {} without a source, {} failed",
+        stats.frames_in,
+        stats.frames_processed,
+        stats.frames_skipped,
+        stats.frames_no_source,
+        stats.frames_failed
+    );
+    println!(
+        "throughput       {:.1} processed frames/s over {:.1} s",
+        stats.fps, stats.wall_s
+    );
+    for (stage, p) in &stats.latency_ms {
+        println!(
+            "latency {stage:<12} p50 {:7.1} ms   p95 {:7.1} ms   p99 {:7.1} ms",
+            p.p50, p.p95, p.p99
+        );
+    }
+    if let Some(t) = &stats.transport_us {
+        println!(
+            "transport        p50 {:7.1} µs   p99 {:7.1} µs",
+            t.p50, t.p99
+        );
+    }
+    if extra.as_object().is_some_and(|o| !o.is_empty()) {
+        println!("ingest           {extra}");
+    }
+    Ok(())
 }
 
 fn parse_intrinsics(s: &str) -> Result<[f64; 4], String> {
@@ -241,6 +456,112 @@ fn run(cli: Cli) -> Result<ExitCode> {
                 ExitCode::SUCCESS
             })
         }
+        Command::Run {
+            path,
+            rerun,
+            pipe,
+            rate,
+            frames,
+        } => {
+            install_stop_handler();
+            let source = dataset::open(&path, OpenOptions::default())
+                .with_context(|| format!("opening {}", path.display()))?;
+            let n = frames.map_or(source.len(), |f| f.min(source.len()));
+            let pipeline = Pipeline::start(pipe.config(), sinks(&rerun, &pipe)?)?;
+            let bar = progress_bar(Some(n as u64), pipe.json);
+            let playback = ingest::play(source.as_ref(), 0..n, &pipeline, rate, &STOP, |k| {
+                bar.set_position(k)
+            })?;
+            bar.finish_and_clear();
+            let stats = pipeline.finish()?;
+            print_stats(
+                &stats,
+                serde_json::json!({"read_errors": playback.read_errors, "interrupted": playback.interrupted}),
+                pipe.json,
+            )?;
+            if let Some(p) = &rerun.rrd
+                && !pipe.json
+            {
+                println!("rerun            {}", p.display());
+            }
+            Ok(if playback.read_errors > 0 || stats.frames_failed > 0 {
+                ExitCode::from(2)
+            } else {
+                ExitCode::SUCCESS
+            })
+        }
+        Command::Publish {
+            path,
+            service,
+            rate,
+            lossless,
+            repeat,
+            wait_subscriber,
+        } => {
+            install_stop_handler();
+            let source = dataset::open(&path, OpenOptions::default())
+                .with_context(|| format!("opening {}", path.display()))?;
+            let delivery = if lossless {
+                Delivery::Lossless
+            } else {
+                Delivery::Realtime
+            };
+            let mut publisher = FramePublisher::create(&service, delivery)?;
+            let wait = Duration::from_secs_f64(wait_subscriber.max(0.0));
+            match publisher.wait_for_subscriber(wait) {
+                Ok(()) => {}
+                Err(e) if lossless => return Err(e.into()),
+                Err(_) => {
+                    eprintln!("no subscriber announced itself within {wait:?}; publishing anyway")
+                }
+            }
+            let (sent, failed) = publish_frames(&mut publisher, source.as_ref(), rate, repeat)?;
+            publisher.finish(Duration::from_secs(30))?;
+            eprintln!("published {sent} frames on `{service}` ({failed} failed to read)");
+            Ok(if failed > 0 {
+                ExitCode::from(2)
+            } else {
+                ExitCode::SUCCESS
+            })
+        }
+        Command::Serve {
+            service,
+            rerun,
+            pipe,
+            streams,
+            max_frames,
+        } => {
+            install_stop_handler();
+            let delivery = if pipe.lossless {
+                Delivery::Lossless
+            } else {
+                Delivery::Realtime
+            };
+            let pipeline = Pipeline::start(pipe.config(), sinks(&rerun, &pipe)?)?;
+            let bar = progress_bar(None, pipe.json);
+            let options = SubscribeOptions {
+                delivery,
+                streams,
+                max_frames,
+                stall_report: Duration::from_secs(5),
+            };
+            let shm = ingest::subscribe(&service, options, &pipeline, &STOP, |s| {
+                bar.set_position(s.received)
+            });
+            bar.finish_and_clear();
+            let stats = pipeline.finish()?;
+            let shm = shm?;
+            print_stats(&stats, serde_json::to_value(&shm)?, pipe.json)?;
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Bench {
+            path,
+            rate,
+            lossless,
+            repeat,
+            transport_only,
+            json,
+        } => bench(&path, rate, lossless, repeat, transport_only, json),
         Command::Synth {
             seed,
             frames,
@@ -275,6 +596,188 @@ fn run(cli: Cli) -> Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
     }
+}
+
+/// Publishes every frame of `source` `repeat` times (ids and timestamps continue across repeats);
+/// returns (sent, failed to read). Frames are decoded once and reused when repeating.
+fn publish_frames(
+    publisher: &mut FramePublisher,
+    source: &dyn dataset::FrameSource,
+    rate: Rate,
+    repeat: usize,
+) -> Result<(u64, u64)> {
+    let mut cache: Vec<planemvs::PosedFrame> = Vec::new();
+    let mut failed = 0;
+    let (mut sent, mut next_id, mut offset_ns) = (0u64, 0u64, 0i64);
+    let period = dataset::NOMINAL_FRAME_PERIOD_NS;
+    let mut pacer = ingest::Pacer::new(rate);
+    for rep in 0..repeat.max(1) {
+        let count = if rep == 0 { source.len() } else { cache.len() };
+        let mut last_ts = 0;
+        for i in 0..count {
+            if STOP.load(Ordering::Relaxed) {
+                return Ok((sent, failed));
+            }
+            let frame = if rep == 0 {
+                match source.read(i) {
+                    Ok(f) => {
+                        if repeat > 1 {
+                            cache.push(f.clone());
+                        }
+                        f
+                    }
+                    Err(e) => {
+                        eprintln!("frame index {i}: {e}");
+                        failed += 1;
+                        continue;
+                    }
+                }
+            } else {
+                cache[i].clone()
+            };
+            let mut frame = frame;
+            last_ts = frame.timestamp_ns;
+            frame.id = next_id;
+            frame.timestamp_ns += offset_ns;
+            next_id += 1;
+            pacer.wait(frame.timestamp_ns);
+            publisher.publish(&frame)?;
+            sent += 1;
+        }
+        offset_ns += last_ts + period;
+    }
+    Ok((sent, failed))
+}
+
+fn bench(
+    path: &Path,
+    rate: Rate,
+    lossless: bool,
+    repeat: usize,
+    transport_only: bool,
+    json: bool,
+) -> Result<ExitCode> {
+    install_stop_handler();
+    let service = format!("bench_{}", std::process::id());
+    let delivery = if lossless {
+        Delivery::Lossless
+    } else {
+        Delivery::Realtime
+    };
+    let config = if lossless {
+        PipelineConfig::lossless()
+    } else {
+        PipelineConfig::realtime()
+    };
+    let pipeline = Pipeline::start(config, Vec::new())?;
+    // The publisher decodes everything first, so the run measures transport and processing.
+    let publisher_path = path.to_path_buf();
+    let publisher_service = service.clone();
+    let publisher = std::thread::Builder::new()
+        .name("planemvs-publisher".into())
+        .spawn(move || -> Result<(u64, u64)> {
+            let source = dataset::open(&publisher_path, OpenOptions::default())?;
+            let mut frames = Vec::with_capacity(source.len());
+            for i in 0..source.len() {
+                frames.push(source.read(i)?);
+            }
+            let mut publisher = FramePublisher::create(&publisher_service, delivery)?;
+            publisher.wait_for_subscriber(Duration::from_secs(30))?;
+            let mut pacer = ingest::Pacer::new(rate);
+            let (mut sent, mut next_id, mut offset) = (0u64, 0u64, 0i64);
+            for _ in 0..repeat.max(1) {
+                for f in &frames {
+                    if STOP.load(Ordering::Relaxed) {
+                        break;
+                    }
+                    let mut f = f.clone();
+                    f.id = next_id;
+                    f.timestamp_ns += offset;
+                    next_id += 1;
+                    pacer.wait(f.timestamp_ns);
+                    publisher.publish(&f)?;
+                    sent += 1;
+                }
+                offset +=
+                    frames.last().map_or(0, |f| f.timestamp_ns) + dataset::NOMINAL_FRAME_PERIOD_NS;
+            }
+            publisher.finish(Duration::from_secs(60))?;
+            Ok((sent, 0))
+        })?;
+    if transport_only {
+        let sub = planemvs::transport::FrameSubscriber::create(&service, delivery)?;
+        let mut us = Vec::new();
+        let mut received = 0u64;
+        'recv: while !STOP.load(Ordering::Relaxed) {
+            for item in sub.wait(Duration::from_millis(100))? {
+                match item {
+                    planemvs::transport::Received::Frame {
+                        send_time_ns,
+                        receive_time_ns,
+                        ..
+                    } => {
+                        received += 1;
+                        us.push((receive_time_ns - send_time_ns) as f64 * 1e-3);
+                    }
+                    planemvs::transport::Received::EndOfStream { .. } => {
+                        sub.acknowledge_end()?;
+                        break 'recv;
+                    }
+                    planemvs::transport::Received::Malformed(e) => {
+                        eprintln!("rejected sample: {e}")
+                    }
+                }
+            }
+        }
+        drop(pipeline);
+        let published = publisher
+            .join()
+            .map_err(|_| anyhow::anyhow!("publisher thread panicked"))??;
+        let p = planemvs::pipeline::stats::percentiles(&us);
+        let v = serde_json::json!({"frames_in": published.0, "frames_received": received, "transport_us": {"p50": p.p50, "p95": p.p95, "p99": p.p99}});
+        if json {
+            println!("{v}");
+        } else {
+            println!(
+                "transport only   {} published, {received} received; send → receive p50 {:.1} µs, p95 {:.1} µs, p99 {:.1} µs",
+                published.0, p.p50, p.p95, p.p99
+            );
+        }
+        return Ok(ExitCode::SUCCESS);
+    }
+    let options = SubscribeOptions {
+        delivery,
+        streams: Some(1),
+        max_frames: None,
+        stall_report: Duration::from_secs(10),
+    };
+    let shm = ingest::subscribe(&service, options, &pipeline, &STOP, |_| {});
+    let stats = pipeline.finish()?;
+    let published = publisher
+        .join()
+        .map_err(|_| anyhow::anyhow!("publisher thread panicked"))??;
+    let shm = shm?;
+    if json {
+        let v = serde_json::json!({
+            "frames_in": published.0,
+            "frames_received": shm.received,
+            "frames_processed": stats.frames_processed,
+            "frames_skipped": stats.frames_skipped + shm.gaps,
+            "frames_no_source": stats.frames_no_source,
+            "fps": stats.fps,
+            "latency_ms": stats.latency_ms,
+            "transport_us": stats.transport_us.map(|t| serde_json::json!({"p50": t.p50, "p99": t.p99})),
+            "malformed": shm.malformed,
+        });
+        println!("{v}");
+    } else {
+        println!(
+            "published        {} frames over shared memory ({} received, {} lost or overwritten)",
+            published.0, shm.received, shm.gaps
+        );
+        print_stats(&stats, serde_json::json!({}), false)?;
+    }
+    Ok(ExitCode::SUCCESS)
 }
 
 fn info(args: &SourceArgs, json: bool) -> Result<ExitCode> {

@@ -175,3 +175,67 @@ mod tests {
         assert!(select_sources(&SelectConfig::default(), &k(), &metas, 15).is_empty());
     }
 }
+
+/// The streaming form of source selection: a bounded buffer of recent frames from which each new
+/// target picks its sources (past frames only).
+#[derive(Debug)]
+pub struct KeyframeBuffer {
+    config: SelectConfig,
+    frames: std::collections::VecDeque<std::sync::Arc<crate::frame::PosedFrame>>,
+}
+
+impl KeyframeBuffer {
+    /// A buffer holding the last `config.max_frame_gap` frames.
+    pub fn new(config: SelectConfig) -> Self {
+        Self {
+            config,
+            frames: std::collections::VecDeque::with_capacity(config.max_frame_gap + 1),
+        }
+    }
+
+    /// Sources for `target` among the buffered frames (up to `max_sources`, empty = "no source"),
+    /// then adds `target` to the buffer.
+    pub fn select_and_push(
+        &mut self,
+        target: std::sync::Arc<crate::frame::PosedFrame>,
+    ) -> Vec<std::sync::Arc<crate::frame::PosedFrame>> {
+        let mut metas: Vec<FrameMeta> = self
+            .frames
+            .iter()
+            .map(|f| FrameMeta {
+                id: f.id,
+                timestamp_ns: f.timestamp_ns,
+                world_from_cam: f.world_from_cam,
+                has_depth: f.depth.is_some(),
+            })
+            .collect();
+        metas.push(FrameMeta {
+            id: target.id,
+            timestamp_ns: target.timestamp_ns,
+            world_from_cam: target.world_from_cam,
+            has_depth: target.depth.is_some(),
+        });
+        let same_size = |f: &crate::frame::PosedFrame| f.size() == target.size();
+        let chosen = select_sources(&self.config, &target.intrinsics, &metas, metas.len() - 1);
+        let sources = chosen
+            .into_iter()
+            .filter_map(|i| self.frames.get(i).cloned())
+            .filter(|f| same_size(f))
+            .collect();
+        self.frames.push_back(target);
+        while self.frames.len() > self.config.max_frame_gap {
+            self.frames.pop_front();
+        }
+        sources
+    }
+
+    /// Frames buffered.
+    pub fn len(&self) -> usize {
+        self.frames.len()
+    }
+
+    /// True when empty.
+    pub fn is_empty(&self) -> bool {
+        self.frames.is_empty()
+    }
+}

@@ -9,7 +9,11 @@ mod cli;
 mod datasets;
 /// Plane MVS on synthetic views with exact ground truth.
 mod mvs;
+/// The streaming pipeline in-process, and its Rerun output.
+mod pipeline;
 /// The project's recording layout: writer → reader round trip.
 mod recording;
+/// Shared memory across processes: lossless delivery, real-time drops, malformed input, restarts.
+mod shm;
 /// Synthetic scenes: exact geometry, determinism, layout round trip.
 mod synth;
