@@ -1,16 +1,17 @@
 //! Continuous refinement of per-pixel planes beyond the coarse hypothesis grid (whose z step is
 //! 0.36 m⁻¹): a coarse-to-fine *residual* slanted sweep.
 //!
-//! Each stage perturbs every pixel's current plane in a fixed set of ways — inverse depth scaled by
-//! `1 ± δ`, normal tilted by `±α` about two tangent axes — reads each candidate's cost at the pixel
-//! from the working-resolution cost curves, aggregates every candidate's cost slice with the same
-//! edge-aware filter as the coarse volume (so uniform, textureless regions take the plane that fits
-//! their textured borders), and keeps the best candidate per pixel. δ and α halve per stage; the last
-//! step searches quarter-level offsets with the exact warp. The filter carries
-//! good planes across regions, which is the propagation; every step is a pure function of the
-//! previous one, so the result is deterministic. A final quarter-level search evaluates the exact
-//! warped cost (not the curves) so depth is not limited by the level spacing, and a local
-//! least-squares fit of each pixel's plane to its neighbours' inverse depths sets the orientation.
+//! Each stage scales every pixel's current plane by `1 + kδ`, k ∈ {−2, −1, 0, 1, 2} (moving it along
+//! the rays: every pixel's inverse depth scales by that factor), reads each candidate's cost at the
+//! pixel from the working-resolution cost curves, aggregates every candidate's cost slice with the
+//! same edge-aware filter as the coarse volume (so uniform, textureless regions take the plane that
+//! fits their textured borders), and keeps the best candidate per pixel; δ halves per stage. The
+//! filter carries good planes across regions, which is the propagation; every step is a pure
+//! function of the previous one, so the result is deterministic. A final quarter-level search
+//! evaluates the exact warped cost (not the curves) so depth is not limited by the level spacing, and
+//! a local least-squares fit of each pixel's plane to its neighbours' inverse depths sets the
+//! orientation. (Tilting a candidate does not change its cost at its own pixel, which is all a
+//! per-pixel slice measures, so tilt candidates were dropped: they only randomised the normals.)
 
 use super::cost::CostCurves;
 use super::volume::{
@@ -28,8 +29,6 @@ pub struct RefineConfig {
     pub stages: usize,
     /// First stage's relative inverse-depth step δ. By default 0.12 (then 0.06, 0.03, …).
     pub depth_step: f32,
-    /// First stage's normal tilt α, radians. By default 0.25 (then halved).
-    pub tilt: f32,
     /// Spatial scale of the edge-aware aggregation, working-resolution pixels. By default 24.
     pub sigma_s: f32,
     /// Range scale of the edge-aware aggregation, grey levels. By default 25.
@@ -41,39 +40,14 @@ impl Default for RefineConfig {
         Self {
             stages: 4,
             depth_step: 0.12,
-            tilt: 0.25,
             sigma_s: 24.0,
             sigma_r: 25.0,
         }
     }
 }
 
-/// A perturbation of a plane: scale of the centre's inverse depth and tilt along the two image-plane
-/// directions orthogonal to the pixel's ray.
-#[derive(Debug, Clone, Copy)]
-struct Perturbation {
-    depth: f32,
-    tilt_a: f32,
-    tilt_b: f32,
-}
-
-/// Per-pixel unit vectors orthogonal to the ray: adding `t ⟂ r` to p keeps `pᵀr` (the centre's
-/// inverse depth) and tilts the plane by about `|t| / |p|` radians.
-fn tangents(rays: &[Vec3]) -> Vec<(Vec3, Vec3)> {
-    rays.iter()
-        .map(|r| {
-            let a = r.cross(Vec3::Y).try_normalize().unwrap_or(Vec3::X);
-            let b = r.cross(a).try_normalize().unwrap_or(Vec3::Y);
-            (a, b)
-        })
-        .collect()
-}
-
-#[inline]
-fn perturb(p: Vec3, tangent: (Vec3, Vec3), k: Perturbation) -> Vec3 {
-    let len = p.length();
-    (p + (tangent.0 * k.tilt_a + tangent.1 * k.tilt_b) * len) * k.depth
-}
+/// Depth steps of a refinement stage, in units of that stage's δ.
+const STAGE_STEPS: [f32; 5] = [-2.0, -1.0, 0.0, 1.0, 2.0];
 
 /// The edge-aware filter with the per-pixel curve confidence it weighs costs by.
 struct Aggregator {
@@ -165,40 +139,19 @@ pub fn refine(
         confidence,
         norm,
     };
-    let tangents = tangents(rays);
     for stage in 0..config.stages {
-        let scale = 0.5f32.powi(stage as i32);
-        let (d, t) = (config.depth_step * scale, config.tilt * scale);
-        let mut perturbations = Vec::new();
-        for depth in [1.0 - d, 1.0, 1.0 + d] {
-            for (ta, tb) in [(0.0, 0.0), (t, 0.0), (-t, 0.0), (0.0, t), (0.0, -t)] {
-                perturbations.push(Perturbation {
-                    depth,
-                    tilt_a: ta,
-                    tilt_b: tb,
-                });
-            }
-        }
+        let d = config.depth_step * 0.5f32.powi(stage as i32);
+        let factors = STAGE_STEPS.map(|k| 1.0 + k * d);
         let current: &[Vec3] = planes;
-        let blocks: Vec<Vec<Lane>> = perturbations
-            .chunks(LANES)
-            .map(|ks| {
-                agg.costs(curves, rays, ks.len(), |i, l| {
-                    perturb(current[i], tangents[i], ks[l])
-                })
-            })
-            .collect();
+        let costs = agg.costs(curves, rays, factors.len(), |i, l| current[i] * factors[l]);
         let best: Vec<Vec3> = (0..planes.len())
             .into_par_iter()
             .map(|i| {
-                let mut best = (f32::INFINITY, 0usize);
-                for (k, _) in perturbations.iter().enumerate() {
-                    let c = blocks[k / LANES][i][k % LANES];
-                    if c < best.0 {
-                        best = (c, k);
-                    }
-                }
-                perturb(current[i], tangents[i], perturbations[best.1])
+                let c = &costs[i][..factors.len()];
+                let k = (0..factors.len())
+                    .min_by(|&a, &b| c[a].total_cmp(&c[b]))
+                    .unwrap_or(2);
+                current[i] * factors[k]
             })
             .collect();
         planes.copy_from_slice(&best);
@@ -330,19 +283,18 @@ mod tests {
     use super::*;
 
     #[test]
-    fn perturbation_keeps_the_centre_depth_when_only_tilting() {
-        let ray = Vec3::new(0.05, 0.02, 1.0);
-        let p = Vec3::new(0.1, 0.2, -0.5);
-        let q = perturb(
-            p,
-            tangents(&[ray])[0],
-            Perturbation {
-                depth: 1.0,
-                tilt_a: 0.2,
-                tilt_b: -0.1,
-            },
-        );
-        assert!((p.dot(ray) - q.dot(ray)).abs() < 1e-5);
-        assert!((p.normalize_or_zero() - q.normalize_or_zero()).length() > 0.05);
+    fn local_fit_recovers_a_slanted_plane_from_inverse_depths() {
+        // A 20×20 grid whose planes all carry the right depth but a wrong (fronto) orientation.
+        let k = crate::geometry::Intrinsics::new(20.0, 20.0, 9.5, 9.5, 20, 20).unwrap();
+        let rays = super::super::volume::pixel_rays(&k);
+        let truth = Vec3::new(0.3, -0.2, -0.5);
+        let mut planes: Vec<Vec3> = rays
+            .iter()
+            .map(|r| Vec3::new(0.0, 0.0, truth.dot(*r)))
+            .collect();
+        let guide = crate::raster::Raster::filled(20, 20, 100.0f32);
+        fit_local_planes(&rays, &guide, &mut planes, 25.0);
+        let p = planes[10 * 20 + 10];
+        assert!((p - truth).length() < 1e-3, "{p:?}");
     }
 }
