@@ -7,7 +7,7 @@
 //!    cached by frame id ([`features`]).
 //! 2. **cost volume** — per-pixel matching cost on a dense inverse-depth grid against every source,
 //!    in-view samples only, occlusion-capped mean over sources ([`cost`]); then every slanted hypothesis' cost
-//!    at every pixel of the half-working-resolution grid ([`volume::plane_volume`]).
+//!    at every pixel of the half-working-resolution grid ([`volume::plane_soft_argmax`]).
 //! 3. **aggregation** — edge-aware recursive filtering of each hypothesis' cost slice and the
 //!    soft-argmax (softmin with temperature) to plane parameters and a confidence ([`volume`]).
 //! 4. **refinement** — a coarse-to-fine residual sweep of perturbed continuous planes at working
@@ -360,8 +360,13 @@ impl Matcher for SweepMatcher {
         let guide_vol = features::box_downsample(&tf.grey, cfg.volume_pool);
         let weights =
             volume::EdgeWeights::new(&guide_vol, cfg.aggregation_sigma_s, cfg.aggregation_sigma_r);
-        let volume = volume::plane_volume(&pooled, &rays_vol, &self.hypotheses, &weights);
-        let sa = volume::soft_argmax(&volume, &self.hypotheses, cfg.temperature);
+        let sa = volume::plane_soft_argmax(
+            &pooled,
+            &rays_vol,
+            &self.hypotheses,
+            &weights,
+            cfg.temperature,
+        );
         timings.aggregation_ms = ms_since(t);
 
         // 4. Refinement at working resolution, initialised by upsampling the coarse planes.

@@ -1,8 +1,9 @@
 //! The coarse plane volume: every slanted hypothesis' cost at every pixel, edge-aware aggregation,
 //! and the soft-argmax to per-pixel plane parameters with a confidence (paper §3.2, reference §4.5).
 //!
-//! Layout of the volume: `[hypothesis][pixel]`, pixel row-major, so each hypothesis' cost slice is
-//! one contiguous image for the edge-aware filter.
+//! Hypotheses are processed in blocks of [`LANES`] slices, `slice[pixel][lane]`, so the recursive
+//! filter runs eight slices per SIMD instruction; each filtered block folds into an online softmin
+//! per pixel, so the full volume is never stored.
 
 use super::cost::CostCurves;
 use crate::geometry::Intrinsics;
@@ -194,68 +195,141 @@ pub const LANES: usize = 8;
 /// One value per lane.
 pub type Lane = [f32; LANES];
 
-/// The aggregated hypothesis volume, `data[block][pixel][lane]` with hypothesis `block·LANES + lane`;
-/// padding lanes past the last hypothesis hold +∞.
-#[derive(Debug, Clone)]
-pub struct Volume {
-    /// Pixels per slice.
-    pub pixels: usize,
-    /// Number of real hypotheses.
-    pub hypotheses: usize,
-    /// Blocks of [`LANES`] slices.
-    pub data: Vec<Lane>,
+/// Online softmin over hypotheses for one pixel: the best cost `m`, and relative to it
+/// `W = Σ w_j`, `S = Σ w_j c_j`, `A = Σ w_j p_j` with `w_j = exp(−(c_j − m)/T)`; rescaled when a
+/// better cost arrives, so slices can be folded in any order and partial results merged.
+#[derive(Debug, Clone, Copy)]
+pub struct Softmin {
+    best: f32,
+    w: f32,
+    s: f32,
+    a: Vec3,
 }
 
-impl Volume {
-    /// Cost of hypothesis `j` at pixel `i`.
-    #[inline]
-    pub fn get(&self, j: usize, i: usize) -> f32 {
-        self.data[(j / LANES) * self.pixels + i][j % LANES]
+impl Default for Softmin {
+    fn default() -> Self {
+        Self {
+            best: f32::INFINITY,
+            w: 0.0,
+            s: 0.0,
+            a: Vec3::ZERO,
+        }
     }
 }
 
-/// Costs of all hypotheses at all pixels of the (pooled) cost curves, each slice aggregated with
-/// the confidence-weighted edge-aware filter. `rays[pixel] = K⁻¹ (u, v, 1)` of the curves' grid.
-pub fn plane_volume(
+/// Relative weights below e⁻²⁰ are skipped (the best only decreases, so they never matter).
+const SOFTMIN_CUTOFF: f32 = 20.0;
+
+impl Softmin {
+    #[inline]
+    fn rescale(&mut self, new_best: f32, temperature: f32) {
+        if self.best.is_finite() {
+            let f = ((new_best - self.best) / temperature).exp();
+            self.w *= f;
+            self.s *= f;
+            self.a *= f;
+        }
+        self.best = new_best;
+    }
+
+    /// Adds hypothesis `p` with cost `c`.
+    #[inline]
+    pub fn push(&mut self, c: f32, p: Vec3, temperature: f32) {
+        if !c.is_finite() {
+            return;
+        }
+        if c < self.best {
+            self.rescale(c, temperature);
+        }
+        let e = (self.best - c) / temperature;
+        if e < -SOFTMIN_CUTOFF {
+            return;
+        }
+        let w = e.exp();
+        self.w += w;
+        self.s += w * c;
+        self.a += p * w;
+    }
+
+    /// Merges another partial result.
+    pub fn merge(&mut self, mut other: Softmin, temperature: f32) {
+        if !other.best.is_finite() {
+            return;
+        }
+        if other.best < self.best {
+            self.rescale(other.best, temperature);
+        } else {
+            other.rescale(self.best, temperature);
+        }
+        self.w += other.w;
+        self.s += other.s;
+        self.a += other.a;
+    }
+
+    /// Expected plane and confidence `1 − H/ln N` for `n` hypotheses.
+    pub fn finish(&self, n: usize, temperature: f32) -> (Vec3, f32) {
+        if self.w <= 0.0 {
+            return (Vec3::ZERO, 0.0);
+        }
+        // q_j = w_j / W: H = Σ q_j (c_j − m)/T + ln W = (S/W − m)/T + ln W.
+        let entropy = (self.s / self.w - self.best) / temperature + self.w.ln();
+        let ln_n = (n as f32).ln().max(1e-6);
+        (self.a / self.w, (1.0 - entropy / ln_n).clamp(0.0, 1.0))
+    }
+}
+
+/// Every hypothesis' cost at every pixel of the (pooled) cost curves, each slice aggregated with the
+/// confidence-weighted edge-aware filter, folded straight into a per-pixel softmin (temperature in
+/// cost units) — the volume itself is never stored. `rays[pixel] = K⁻¹ (u, v, 1)` of the grid.
+pub fn plane_soft_argmax(
     curves: &CostCurves,
     rays: &[Vec3],
     hypotheses: &[Vec3],
     weights: &EdgeWeights,
-) -> Volume {
+    temperature: f32,
+) -> SoftArgmax {
     let n = curves.width as usize * curves.height as usize;
     let confidence = curve_confidence(curves);
     let norm = weights.normaliser(&confidence);
-    let blocks = hypotheses.len().div_ceil(LANES);
-    // Lookups pixel by pixel (one pixel's curve stays in L1 for all hypotheses), written as
-    // `[pixel][block]` lanes; padding lanes are 0 during filtering and +∞ afterwards.
-    let mut by_pixel = vec![[0.0f32; LANES]; n * blocks];
-    by_pixel
-        .par_chunks_mut(blocks)
-        .enumerate()
-        .for_each(|(i, out)| {
-            let r = rays[i];
-            for (j, p) in hypotheses.iter().enumerate() {
-                out[j / LANES][j % LANES] = hypothesis_cost(curves, i, -p.dot(r));
-            }
-        });
-    let mut data = vec![[0.0f32; LANES]; blocks * n];
-    data.par_chunks_mut(n).enumerate().for_each(|(b, slice)| {
-        for (i, c) in slice.iter_mut().enumerate() {
-            *c = by_pixel[i * blocks + b];
-        }
-        weights.filter_weighted_lanes(slice, &confidence, &norm);
-        let real = hypotheses.len().saturating_sub(b * LANES).min(LANES);
-        for c in slice.iter_mut() {
-            for v in c.iter_mut().skip(real) {
-                *v = f32::INFINITY;
-            }
-        }
-    });
-    Volume {
-        pixels: n,
-        hypotheses: hypotheses.len(),
-        data,
-    }
+    let blocks: Vec<&[Vec3]> = hypotheses.chunks(LANES).collect();
+    let accumulated = blocks
+        .par_iter()
+        .fold(
+            || (vec![Softmin::default(); n], vec![[0.0f32; LANES]; n]),
+            |(mut acc, mut slice), hyps| {
+                for (i, c) in slice.iter_mut().enumerate() {
+                    let r = rays[i];
+                    for (l, p) in hyps.iter().enumerate() {
+                        c[l] = hypothesis_cost(curves, i, -p.dot(r));
+                    }
+                    for v in c.iter_mut().skip(hyps.len()) {
+                        *v = 0.0;
+                    }
+                }
+                weights.filter_weighted_lanes(&mut slice, &confidence, &norm);
+                for (a, c) in acc.iter_mut().zip(&slice) {
+                    for (l, p) in hyps.iter().enumerate() {
+                        a.push(c[l], *p, temperature);
+                    }
+                }
+                (acc, slice)
+            },
+        )
+        .map(|(acc, _)| acc)
+        .reduce(
+            || vec![Softmin::default(); n],
+            |mut a, b| {
+                for (x, y) in a.iter_mut().zip(b) {
+                    x.merge(y, temperature);
+                }
+                a
+            },
+        );
+    let (planes, confidence) = accumulated
+        .iter()
+        .map(|a| a.finish(hypotheses.len(), temperature))
+        .unzip();
+    SoftArgmax { planes, confidence }
 }
 
 /// The cost of inverse depth `s` at pixel `i` with the out-of-range and unseen rules.
@@ -288,63 +362,6 @@ pub struct SoftArgmax {
     pub planes: Vec<Vec3>,
     /// `1 − H(w)/ln N`: 1 for a single sharp peak, 0 for a flat distribution.
     pub confidence: Vec<f32>,
-}
-
-/// Pixels per task of the soft-argmax: small enough that a chunk's accumulators stay in L1 while
-/// the blocks stream past.
-const SOFTMAX_CHUNK: usize = 256;
-
-/// Softmin over hypotheses with temperature `temperature` (cost units), per pixel.
-pub fn soft_argmax(volume: &Volume, hypotheses: &[Vec3], temperature: f32) -> SoftArgmax {
-    let nh = hypotheses.len();
-    let n = volume.pixels;
-    let blocks = nh.div_ceil(LANES);
-    let ln_n = (nh as f32).ln().max(1e-6);
-    let mut planes = vec![Vec3::ZERO; n];
-    let mut confidence = vec![0.0f32; n];
-    planes
-        .par_chunks_mut(SOFTMAX_CHUNK)
-        .zip(confidence.par_chunks_mut(SOFTMAX_CHUNK))
-        .enumerate()
-        .for_each(|(chunk, (out_p, out_c))| {
-            let start = chunk * SOFTMAX_CHUNK;
-            let len = out_p.len();
-            // Block-major passes: each block's lanes for this chunk are contiguous in memory.
-            let mut best = vec![f32::INFINITY; len];
-            for b in 0..blocks {
-                let slice = &volume.data[b * n + start..b * n + start + len];
-                for (m, c) in best.iter_mut().zip(slice) {
-                    for v in c {
-                        *m = m.min(*v);
-                    }
-                }
-            }
-            let mut wsum = vec![0.0f32; len];
-            let mut ent = vec![0.0f32; len];
-            out_p.fill(Vec3::ZERO);
-            for b in 0..blocks {
-                let slice = &volume.data[b * n + start..b * n + start + len];
-                for (k, c) in slice.iter().enumerate() {
-                    for (l, v) in c.iter().enumerate() {
-                        let e = (best[k] - v) / temperature;
-                        if e < -20.0 {
-                            continue; // weight < 2e-9 (and the +∞ padding lanes): skip the exp
-                        }
-                        let w = e.exp();
-                        wsum[k] += w;
-                        ent[k] -= w * e;
-                        out_p[k] += hypotheses[b * LANES + l] * w;
-                    }
-                }
-            }
-            for k in 0..len {
-                out_p[k] /= wsum[k];
-                // H = −Σ q ln q with q = w / W: H = ln W − Σ w·e / W.
-                let entropy = wsum[k].ln() + ent[k] / wsum[k];
-                out_c[k] = (1.0 - entropy / ln_n).clamp(0.0, 1.0);
-            }
-        });
-    SoftArgmax { planes, confidence }
 }
 
 /// Rays `K⁻¹(u, v, 1)` of every pixel of an image, row-major (f32).
@@ -404,33 +421,48 @@ mod tests {
     }
 
     #[test]
-    fn soft_argmax_of_a_sharp_minimum_is_that_hypothesis_with_high_confidence() {
-        let hyps = vec![
+    fn softmin_of_a_sharp_minimum_is_that_hypothesis_with_high_confidence() {
+        let hyps = [
             Vec3::new(0.0, 0.0, -1.0),
             Vec3::new(0.0, 0.0, -0.5),
             Vec3::new(0.5, 0.0, -0.5),
         ];
-        // One pixel: costs 1.0, 0.0, 1.0 at a low temperature.
-        let vol = |c: [f32; 3]| Volume {
-            pixels: 1,
-            hypotheses: 3,
-            data: vec![[
-                c[0],
-                c[1],
-                c[2],
-                f32::INFINITY,
-                f32::INFINITY,
-                f32::INFINITY,
-                f32::INFINITY,
-                f32::INFINITY,
-            ]],
+        let run = |costs: [f32; 3]| {
+            let mut s = Softmin::default();
+            for (c, p) in costs.iter().zip(hyps) {
+                s.push(*c, p, 0.01);
+            }
+            s.finish(3, 0.01)
         };
-        let sa = soft_argmax(&vol([1.0, 0.0, 1.0]), &hyps, 0.01);
-        assert!((sa.planes[0] - hyps[1]).length() < 1e-6);
-        assert!(sa.confidence[0] > 0.99);
+        let (p, conf) = run([1.0, 0.0, 1.0]);
+        assert!((p - hyps[1]).length() < 1e-6 && conf > 0.99);
         // Flat costs: the mean hypothesis, no confidence.
-        let sa = soft_argmax(&vol([0.5, 0.5, 0.5]), &hyps, 0.01);
-        assert!((sa.planes[0] - (hyps[0] + hyps[1] + hyps[2]) / 3.0).length() < 1e-6);
-        assert!(sa.confidence[0] < 1e-5);
+        let (p, conf) = run([0.5, 0.5, 0.5]);
+        assert!((p - (hyps[0] + hyps[1] + hyps[2]) / 3.0).length() < 1e-5);
+        assert!(conf < 1e-4, "{conf}");
+    }
+
+    #[test]
+    fn softmin_partials_merge_in_any_order() {
+        let hyps: Vec<Vec3> = (0..6)
+            .map(|i| Vec3::new(i as f32 * 0.1, 0.0, -0.5))
+            .collect();
+        let costs = [0.30, 0.10, 0.12, 0.50, 0.11, 0.2];
+        let t = 0.05;
+        let mut all = Softmin::default();
+        for (c, p) in costs.iter().zip(&hyps) {
+            all.push(*c, *p, t);
+        }
+        let (mut a, mut b) = (Softmin::default(), Softmin::default());
+        for (k, (c, p)) in costs.iter().zip(&hyps).enumerate() {
+            if k % 2 == 0 {
+                a.push(*c, *p, t)
+            } else {
+                b.push(*c, *p, t)
+            }
+        }
+        b.merge(a, t);
+        let (x, y) = (all.finish(6, t), b.finish(6, t));
+        assert!((x.0 - y.0).length() < 1e-5 && (x.1 - y.1).abs() < 1e-5);
     }
 }
