@@ -25,7 +25,10 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
 pub struct RefineConfig {
-    /// Residual stages. By default 4.
+    /// Residual stages. By default 0: with the 48 fronto-parallel coarse hypotheses the coarse result
+    /// is already within a level, and the residual stages (which aggregate neighbours' *own* scaled
+    /// planes) made results worse — AbsRel on 8-frame subsets, 4 stages → 0: synthetic 0.092 → 0.076,
+    /// HoloLens 0.160 → 0.150. Kept as a setting for sequences where the coarse volume is far off.
     pub stages: usize,
     /// First stage's relative inverse-depth step δ. By default 0.12 (then 0.06, 0.03, …).
     pub depth_step: f32,
@@ -38,7 +41,7 @@ pub struct RefineConfig {
 impl Default for RefineConfig {
     fn default() -> Self {
         Self {
-            stages: 4,
+            stages: 0,
             depth_step: 0.12,
             sigma_s: 24.0,
             sigma_r: 25.0,
