@@ -10,9 +10,9 @@
 //!    at every pixel of the half-working-resolution grid ([`volume::plane_soft_argmax`]).
 //! 3. **aggregation** — edge-aware recursive filtering of each hypothesis' cost slice and the
 //!    soft-argmax (softmin with temperature) to plane parameters and a confidence ([`volume`]).
-//! 4. **refinement** — a coarse-to-fine residual sweep of perturbed continuous planes at working
-//!    resolution with edge-aware aggregation and a sub-level fit, so depth is not quantised by the
-//!    8-per-axis grid ([`refine`]).
+//! 4. **refinement** — an exact-warp search of quarter-level offsets with edge-aware aggregation and
+//!    a local least-squares orientation fit, so depth is not quantised by the 8-per-axis grid or the
+//!    level spacing (optional residual-sweep stages, off by default) ([`refine`]).
 //! 5. **upsampling** — image-guided joint bilateral upsampling of the planes to full resolution and
 //!    the pixel-planar depth `D = −1/(pᵀK⁻¹x̃)` ([`upsample`]).
 //!
