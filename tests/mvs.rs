@@ -240,7 +240,7 @@ fn synthetic_pairs_recover_the_gt_planes_textureless_walls_included() {
     }
     assert!(errors.len() >= 8, "{} planes", errors.len());
     // Bounds from measurement (3 synthetic pairs, 20 planes ≥ 400 px, default settings, 2026-12-12):
-    // median depth error 3.2 %, median normal error 15°; textureless walls are the weak spot.
+    // median depth error 3.2–3.5 %, median normal error 15–20°; textureless walls are the weak spot.
     let median = |mut v: Vec<f64>| {
         v.sort_by(f64::total_cmp);
         v[v.len() / 2]

@@ -102,7 +102,10 @@ pub struct MvsConfig {
     pub near_m: f32,
     /// Farthest depth swept, metres. By default 12.
     pub far_m: f32,
-    /// Slanted hypotheses (paper defaults: 8 per axis, 512).
+    /// Slanted hypotheses. By default the paper's ranges with 6 per axis (216) instead of the
+    /// paper's 8 (512): equal accuracy here (8-frame subsets: synthetic AbsRel 0.078 vs 0.076,
+    /// HoloLens 0.149 vs 0.150; the paper's own ablation: 6/8/10 per axis → 0.091/0.088/0.088) at
+    /// 2.4× fewer volume slices. `HypothesisConfig::default()` is the paper's 512.
     pub hypotheses: HypothesisConfig,
     /// Extra fronto-parallel hypotheses `p = (0, 0, −s)` at this many inverse depths spread over
     /// the sweep range (0 = the paper's set only). By default 48: the 8-per-axis grid has only three
@@ -134,7 +137,10 @@ impl Default for MvsConfig {
             levels: 48,
             near_m: 0.3,
             far_m: 12.0,
-            hypotheses: HypothesisConfig::default(),
+            hypotheses: HypothesisConfig {
+                per_axis: 6,
+                ..HypothesisConfig::default()
+            },
             fronto_hypotheses: 48,
             temperature: 0.002,
             aggregation_sigma_s: 24.0,
