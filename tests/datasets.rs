@@ -305,3 +305,21 @@ fn intrinsics_override_applies_to_every_layout() {
     let k = src.intrinsics();
     assert_eq!((k.fx, k.fy, k.cx, k.cy, k.width), (9.0, 9.5, 3.5, 2.5, 8));
 }
+
+#[test]
+fn an_eight_bit_depth_png_is_a_clear_pixel_format_error() {
+    let tmp = tempdir();
+    write_dvmvs(tmp.path());
+    image::GrayImage::new(8, 6)
+        .save(tmp.path().join("depth/00003.png"))
+        .unwrap();
+    let err = open(tmp.path()).read(0).unwrap_err();
+    assert!(
+        matches!(err, DatasetError::PixelFormat { what: "depth", .. }),
+        "{err}"
+    );
+    assert!(
+        err.to_string().contains("depth/00003.png") && err.to_string().contains("16-bit"),
+        "{err}"
+    );
+}

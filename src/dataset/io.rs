@@ -129,8 +129,10 @@ pub fn read_depth(
 ) -> Result<DepthMap, DatasetError> {
     let img = open_image(path)?;
     let DynamicImage::ImageLuma16(buf) = img else {
-        return Err(DatasetError::DepthFormat {
+        return Err(DatasetError::PixelFormat {
             path: path.to_path_buf(),
+            what: "depth",
+            expected: "16-bit",
             found: format!("{:?}", img.color()),
         });
     };

@@ -57,11 +57,15 @@ pub enum DatasetError {
         /// The decoder's error.
         source: image::ImageError,
     },
-    /// A depth image is not single-channel 16-bit.
-    #[error("{}: depth must be a single-channel 16-bit PNG, found {found}", path.display())]
-    DepthFormat {
-        /// The depth file.
+    /// A depth, instance or semantic map has the wrong pixel format.
+    #[error("{}: {what} must be a single-channel {expected} PNG, found {found}", path.display())]
+    PixelFormat {
+        /// The file.
         path: PathBuf,
+        /// Which map ("depth", "instance map", "semantic map").
+        what: &'static str,
+        /// The format required ("16-bit", "8-bit").
+        expected: &'static str,
         /// What was found.
         found: String,
     },

@@ -320,9 +320,11 @@ fn read_u16_map(path: &Path, size: (u32, u32)) -> Result<Raster<u16>, DatasetErr
         source,
     })?;
     let image::DynamicImage::ImageLuma16(buf) = img else {
-        return Err(DatasetError::DepthFormat {
+        return Err(DatasetError::PixelFormat {
             path: path.to_path_buf(),
-            found: format!("{:?} (instance maps are uint16)", img.color()),
+            what: "instance map",
+            expected: "16-bit",
+            found: format!("{:?}", img.color()),
         });
     };
     check_size(path, size, buf.dimensions())?;
@@ -335,9 +337,11 @@ fn read_u8_map(path: &Path, size: (u32, u32)) -> Result<Raster<u8>, DatasetError
         source,
     })?;
     let image::DynamicImage::ImageLuma8(buf) = img else {
-        return Err(DatasetError::DepthFormat {
+        return Err(DatasetError::PixelFormat {
             path: path.to_path_buf(),
-            found: format!("{:?} (semantic maps are uint8)", img.color()),
+            what: "semantic map",
+            expected: "8-bit",
+            found: format!("{:?}", img.color()),
         });
     };
     check_size(path, size, buf.dimensions())?;
