@@ -129,3 +129,40 @@ fn run_writes_an_rrd_that_reads_back_with_the_design_layout() {
         );
     }
 }
+
+#[cfg(feature = "rerun")]
+#[test]
+fn ctrl_c_stops_run_cleanly_and_the_rrd_is_complete() {
+    let tmp = tempfile::tempdir().unwrap();
+    let rrd = tmp.path().join("interrupted.rrd");
+    let rec = crate::util::repo().join("recordings/synth_room1");
+    let child = std::process::Command::new(env!("CARGO_BIN_EXE_planemvs"))
+        .args([
+            "run",
+            rec.to_str().unwrap(),
+            "--rate",
+            "0.5",
+            "--json",
+            "--rrd",
+            rrd.to_str().unwrap(),
+        ])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(std::time::Duration::from_millis(1500));
+    let status = std::process::Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let out = child.wait_with_output().unwrap();
+    let v: serde_json::Value =
+        serde_json::from_slice(&out.stdout).expect("stats are printed after Ctrl-C");
+    assert_eq!(v["interrupted"], true, "{v}");
+    let frames_in = v["frames_in"].as_u64().unwrap();
+    assert!(frames_in > 0 && frames_in < 60, "{v}");
+    let (messages, entities) =
+        planemvs::viz::rrd_entities(&rrd).expect("the .rrd was flushed and decodes");
+    assert!(messages > 0 && entities.iter().any(|e| e == "/world/camera"));
+}
