@@ -6,12 +6,14 @@
 // Public modules:
 pub mod classes;
 pub mod dataset;
+pub mod detect;
 pub mod eval;
 pub mod frame;
 pub mod geometry;
 pub mod mvs;
 pub mod pipeline;
 pub mod raster;
+pub mod reconstruct;
 pub mod select;
 pub mod synth;
 pub mod transport;

@@ -59,8 +59,8 @@ enum Command {
     Eval {
         #[command(flatten)]
         source: SourceArgs,
-        /// Stage to evaluate.
-        #[arg(long, default_value = "mvs")]
+        /// Stage to evaluate: `mvs` (pixel-planar depth) or `final` (with detection and reconstruction).
+        #[arg(long, default_value = "final")]
         stage: planemvs::eval::runner::Stage,
         /// Evaluate at most this many target frames (spread over the sequence).
         #[arg(long)]
@@ -439,6 +439,34 @@ fn run(cli: Cli) -> Result<ExitCode> {
                     "depth (pixel)    AbsRel {:.3}  SqRel {:.3}  RMSE {:.3}  RMSE_log {:.3}  δ1 {:.3}  δ2 {:.3}  δ3 {:.3}",
                     d.abs_rel, d.sq_rel, d.rmse, d.rmse_log, d.delta1, d.delta2, d.delta3
                 );
+                if let Some(d) = &report.depth_final {
+                    println!(
+                        "depth (final)    AbsRel {:.3}  SqRel {:.3}  RMSE {:.3}  RMSE_log {:.3}  δ1 {:.3}  δ2 {:.3}  δ3 {:.3}",
+                        d.abs_rel, d.sq_rel, d.rmse, d.rmse_log, d.delta1, d.delta2, d.delta3
+                    );
+                }
+                if let Some(ap) = &report.plane_ap {
+                    println!(
+                        "plane AP         0.2 m {:.3}  0.4 m {:.3}  0.6 m {:.3}  0.9 m {:.3}  AP {:.3}",
+                        ap.ap_0_2, ap.ap_0_4, ap.ap_0_6, ap.ap_0_9, ap.ap
+                    );
+                }
+                if let (Some(m), Some(per)) = (report.semantic_map, &report.semantic_per_class) {
+                    let classes: Vec<String> = per
+                        .iter()
+                        .map(|(c, a, n)| format!("{c} {a:.2} ({n})"))
+                        .collect();
+                    println!("semantic mAP     {m:.3}  [{}]", classes.join(", "));
+                }
+                if let Some(s) = &report.seg {
+                    println!(
+                        "segmentation     VOI {:.3}  RI {:.3}  SC {:.3}",
+                        s.voi, s.ri, s.sc
+                    );
+                }
+                if let Some(t) = report.detect_reconstruct_ms {
+                    println!("detect+recon     {t:.1} ms per frame");
+                }
                 let t = &report.mvs_timings_ms;
                 println!(
                     "time per frame   {:.1} ms (features {:.1}, cost volume {:.1}, aggregation {:.1}, refinement {:.1}, upsampling {:.1})",

@@ -262,3 +262,132 @@ fn synthetic_pairs_recover_the_gt_planes_textureless_walls_included() {
     let wall_med = median(walls);
     assert!(wall_med < 0.25, "median wall depth error {wall_med}");
 }
+
+/// Detection + reconstruction on a synthetic frame: (IoU of each GT plane ≥ 1 % of the image with
+/// its best reconstructed plane, whether clutter pixels were claimed by a plane).
+fn reconstruct_synthetic(
+    seed: u64,
+    target: usize,
+    sources: [usize; 2],
+) -> (Vec<f64>, f64, f32, f32, usize) {
+    use planemvs::dataset::FrameSource;
+    use planemvs::detect::{Detector, RegionDetector};
+    let seq = planemvs::synth::SynthSequence::new(planemvs::synth::SynthConfig::new(seed, 40));
+    let t = seq.read(target).unwrap();
+    let s: Vec<_> = sources.iter().map(|&i| seq.read(i).unwrap()).collect();
+    let out = SweepMatcher::new(MvsConfig::default())
+        .unwrap()
+        .estimate(&t, &[&s[0], &s[1]])
+        .unwrap();
+    let det = RegionDetector::default().detect(&t);
+    let rec = planemvs::reconstruct::reconstruct(
+        &t,
+        &det,
+        &out,
+        &planemvs::reconstruct::ReconstructConfig::default(),
+    );
+    let gt = seq.ground_truth(target).unwrap().unwrap();
+    let (w, h) = t.size();
+    let masks: Vec<Vec<bool>> = rec
+        .planes
+        .iter()
+        .map(|p| planemvs::reconstruct::full_res_mask(&p.mask, rec.scale, w, h))
+        .collect();
+    let labels = gt.instances.as_slice();
+    let mut ids: Vec<u16> = labels.iter().copied().filter(|l| *l != 0).collect();
+    ids.sort_unstable();
+    ids.dedup();
+    let mut ious = Vec::new();
+    for id in ids {
+        let area = labels.iter().filter(|l| **l == id).count();
+        if area < (w * h) as usize / 100 {
+            continue;
+        }
+        let best = masks
+            .iter()
+            .map(|m| {
+                let inter = labels
+                    .iter()
+                    .zip(m)
+                    .filter(|(l, m)| **l == id && **m)
+                    .count();
+                let union = labels
+                    .iter()
+                    .zip(m)
+                    .filter(|(l, m)| **l == id || **m)
+                    .count();
+                inter as f64 / union.max(1) as f64
+            })
+            .fold(0.0, f64::max);
+        ious.push(best);
+    }
+    // Clutter: rendered pixels on no GT plane that are not on the ceiling (z below the room height).
+    let depth = t.depth.as_ref().unwrap();
+    let room_height = seq.scene().size.z;
+    let k = t.intrinsics;
+    let clutter: Vec<usize> = (0..labels.len())
+        .filter(|&i| {
+            let d = depth.as_slice()[i];
+            if labels[i] != 0 || d <= 0.0 {
+                return false;
+            }
+            let (x, y) = ((i as u32 % w) as f64, (i as u32 / w) as f64);
+            t.world_from_cam
+                .transform_point(k.ray(x, y) * f64::from(d))
+                .z
+                < room_height - 1e-3
+        })
+        .collect();
+    let claimed = clutter
+        .iter()
+        .filter(|&&i| masks.iter().any(|m| m[i]))
+        .count();
+    let gt_depth = depth.as_slice();
+    let pixel = planemvs::eval::depth_metrics(out.depth.as_slice(), gt_depth, None)
+        .unwrap()
+        .abs_rel as f32;
+    let fin = planemvs::eval::depth_metrics(rec.depth.as_slice(), gt_depth, None)
+        .unwrap()
+        .abs_rel as f32;
+    (
+        ious,
+        claimed as f64 / clutter.len().max(1) as f64,
+        pixel,
+        fin,
+        clutter.len(),
+    )
+}
+
+#[test]
+fn reconstruction_finds_the_large_gt_planes_and_stitched_depth_beats_pixel_depth() {
+    // seed 5 (wood floor, painted walls): measured 2026-12-12 — IoUs of GT planes ≥ 1 % of the image.
+    let (ious, _, pixel, fin, _) = reconstruct_synthetic(5, 20, [12, 28]);
+    eprintln!("IoUs {ious:.2?}, AbsRel pixel {pixel:.3} → stitched {fin:.3}");
+    assert!(ious.len() >= 3);
+    let matched = ious.iter().filter(|i| **i > 0.5).count();
+    assert!(matched + 1 >= ious.len(), "{ious:?}");
+    assert!(fin <= pixel * 1.02, "stitched {fin} vs pixel {pixel}");
+}
+
+#[test]
+fn non_planar_clutter_is_mostly_not_claimed_by_planes() {
+    // Measured 2026-12-12 (frame 20 of each seed): seed 1 13 %, seed 2 0.7 %, but seeds 0 and 5
+    // ~100 % (clutter segmented together with a neighbouring plane): 29 % of all clutter pixels.
+    // A known weakness of the training-free detector; the bound guards against regressions.
+    let (mut claimed_px, mut total) = (0.0, 0usize);
+    for seed in [1u64, 5, 0, 2, 4] {
+        let (_, claimed, _, _, n) = reconstruct_synthetic(seed, 20, [12, 28]);
+        eprintln!(
+            "seed {seed}: {n} clutter px, {:.1} % inside a reported plane",
+            100.0 * claimed
+        );
+        claimed_px += claimed * n as f64;
+        total += n;
+    }
+    let fraction = claimed_px / total.max(1) as f64;
+    assert!(
+        total > 50_000 && fraction < 0.4,
+        "{:.1} % of clutter claimed",
+        100.0 * fraction
+    );
+}

@@ -60,3 +60,59 @@ pub fn write_depth_panel(
     }
     panel.save(dir.join(format!("frame_{:06}.png", frame.id)))
 }
+
+/// A stable pseudo-random colour per label.
+fn label_colour(label: u64) -> Rgb<u8> {
+    let h = crate::synth::rng::mix64(label.wrapping_add(0x51));
+    Rgb([
+        (h & 0xFF) as u8 | 0x30,
+        ((h >> 8) & 0xFF) as u8 | 0x30,
+        ((h >> 16) & 0xFF) as u8 | 0x30,
+    ])
+}
+
+/// Writes `instances_<id>.png`: colour | candidate regions | reconstructed planes (by class colour,
+/// black = none) | GT plane instances.
+pub fn write_instance_panel(
+    dir: &Path,
+    frame: &PosedFrame,
+    det: &crate::detect::Detections,
+    rec: &crate::reconstruct::Reconstruction,
+    gt_labels: &[u16],
+) -> Result<(), image::ImageError> {
+    std::fs::create_dir_all(dir).map_err(image::ImageError::IoError)?;
+    let (w, h) = frame.size();
+    let s = det.scale.max(1);
+    let (gw, gh) = det.labels.size();
+    let grid = |x: u32, y: u32| ((x / s).min(gw - 1), (y / s).min(gh - 1));
+    let regions = RgbImage::from_fn(w, h, |x, y| {
+        let (gx, gy) = grid(x, y);
+        label_colour(u64::from(*det.labels.get(gx, gy)))
+    });
+    let planes = RgbImage::from_fn(w, h, |x, y| {
+        let (gx, gy) = grid(x, y);
+        rec.planes
+            .iter()
+            .enumerate()
+            .find(|(_, p)| *p.mask.get(gx, gy))
+            .map_or(Rgb([0, 0, 0]), |(i, p)| {
+                let c = p.class.colour();
+                let shade = 0.6 + 0.4 * ((i * 37 % 11) as f32 / 10.0);
+                Rgb(c.map(|v| (f32::from(v) * shade) as u8))
+            })
+    });
+    let gt = RgbImage::from_fn(w, h, |x, y| {
+        let l = gt_labels[(y * w + x) as usize];
+        if l == 0 {
+            Rgb([0, 0, 0])
+        } else {
+            label_colour(u64::from(l) * 7)
+        }
+    });
+    let mut panel = RgbImage::new(4 * w, h);
+    image::imageops::replace(&mut panel, &frame.rgb, 0, 0);
+    image::imageops::replace(&mut panel, &regions, i64::from(w), 0);
+    image::imageops::replace(&mut panel, &planes, 2 * i64::from(w), 0);
+    image::imageops::replace(&mut panel, &gt, 3 * i64::from(w), 0);
+    panel.save(dir.join(format!("instances_{:06}.png", frame.id)))
+}

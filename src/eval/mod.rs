@@ -9,13 +9,13 @@
 
 mod depth;
 pub mod dump;
-mod planes;
+pub mod planes;
 pub mod runner;
 mod segmentation;
 mod semantic;
 
 pub use depth::{DepthAccumulator, DepthMetrics, depth_metrics};
-pub use planes::{AP_DEPTH_THRESHOLDS_M, PlaneApAccumulator, plane_ap_image};
+pub use planes::{AP_DEPTH_THRESHOLDS_M, PlaneAp, PlaneApAccumulator, plane_ap_image};
 pub use segmentation::{SegMetrics, SegmentationAccumulator, segmentation_metrics};
 pub use semantic::SemanticMapAccumulator;
 

@@ -17,6 +17,9 @@ use std::sync::Arc;
 pub enum Stage {
     /// Plane MVS: pixel-planar depth.
     Mvs,
+    /// MVS, detection and reconstruction: pixel-planar and stitched depth, and where the sequence
+    /// has plane ground truth, plane AP, semantic mAP and VOI / RI / SC.
+    Final,
 }
 
 impl std::str::FromStr for Stage {
@@ -24,7 +27,8 @@ impl std::str::FromStr for Stage {
     fn from_str(s: &str) -> Result<Self, Self::Err> {
         match s {
             "mvs" => Ok(Stage::Mvs),
-            other => Err(format!("unknown stage `{other}` (available: mvs)")),
+            "final" => Ok(Stage::Final),
+            other => Err(format!("unknown stage `{other}` (available: mvs, final)")),
         }
     }
 }
@@ -106,6 +110,24 @@ pub struct EvalReport {
     pub no_source: usize,
     /// Frames that failed (decode or MVS errors), each reported on stderr.
     pub failed: usize,
+    /// Stitched planar depth metrics (stage `final`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub depth_final: Option<DepthReport>,
+    /// Plane AP at 0.2 / 0.4 / 0.6 / 0.9 / ∞ m (stage `final`, sequences with plane GT).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub plane_ap: Option<super::planes::PlaneAp>,
+    /// Semantic mAP (stage `final`, plane GT).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub semantic_map: Option<f64>,
+    /// Semantic AP per evaluated class: (class, AP, images).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub semantic_per_class: Option<Vec<(String, f64, usize)>>,
+    /// Segmentation VOI / RI / SC (stage `final`, plane GT).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub seg: Option<super::SegMetrics>,
+    /// Mean detection + reconstruction time per frame, ms (stage `final`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub detect_reconstruct_ms: Option<f64>,
 }
 
 /// Keeps recently decoded frames: sources are shared between neighbouring targets.
@@ -166,6 +188,18 @@ pub fn evaluate(
         frames: HashMap::new(),
     };
     let mut acc = DepthAccumulator::default();
+    let mut acc_final = DepthAccumulator::default();
+    let mut ap = super::PlaneApAccumulator::default();
+    let mut sem = super::SemanticMapAccumulator::default();
+    let mut seg = super::SegmentationAccumulator::default();
+    let mut has_plane_gt = false;
+    let mut detect_ms = 0.0;
+    let detector = crate::detect::RegionDetector::default();
+    let recon_config = crate::reconstruct::ReconstructConfig::default();
+    let class_of: Vec<(u16, crate::classes::PlaneClass)> = source
+        .world_planes()
+        .map(|p| p.iter().map(|g| (g.id, g.class)).collect())
+        .unwrap_or_default();
     let mut timing_sum = MvsTimings::default();
     let mut failed = 0;
     let total = targets.len();
@@ -186,6 +220,60 @@ pub fn evaluate(
         };
         match run() {
             Ok((target, out)) => {
+                if options.stage == Stage::Final {
+                    use crate::detect::Detector;
+                    let t0 = std::time::Instant::now();
+                    let det = detector.detect(&target);
+                    let rec = crate::reconstruct::reconstruct(&target, &det, &out, &recon_config);
+                    detect_ms += t0.elapsed().as_secs_f64() * 1e3;
+                    if let Some(gt_depth) = &target.depth {
+                        acc_final.add(depth_metrics(
+                            rec.depth.as_slice(),
+                            gt_depth.as_slice(),
+                            None,
+                        ));
+                        if let Ok(Some(gt)) = source.ground_truth(*ti) {
+                            has_plane_gt = true;
+                            let (w, h) = target.size();
+                            let masks: Vec<Vec<bool>> = rec
+                                .planes
+                                .iter()
+                                .map(|p| {
+                                    crate::reconstruct::full_res_mask(&p.mask, rec.scale, w, h)
+                                })
+                                .collect();
+                            let preds: Vec<super::EvalPrediction> = rec
+                                .planes
+                                .iter()
+                                .zip(&masks)
+                                .map(|(p, m)| super::EvalPrediction {
+                                    score: p.score,
+                                    class: Some(p.class),
+                                    mask: m,
+                                })
+                                .collect();
+                            let egt = super::EvalGroundTruth {
+                                labels: gt.instances.as_slice(),
+                                classes: &class_of,
+                                depth: gt_depth.as_slice(),
+                            };
+                            if let Some(dir) = &options.dump_dir
+                                && let Err(e) = super::dump::write_instance_panel(
+                                    dir,
+                                    &target,
+                                    &det,
+                                    &rec,
+                                    gt.instances.as_slice(),
+                                )
+                            {
+                                eprintln!("frame {}: could not write dump: {e}", target.id);
+                            }
+                            ap.add(super::plane_ap_image(&egt, &preds, rec.depth.as_slice()));
+                            sem.add(&egt, &preds);
+                            seg.add(super::segmentation_metrics(&egt, &preds));
+                        }
+                    }
+                }
                 if let Some(gt) = &target.depth {
                     acc.add(depth_metrics(out.depth.as_slice(), gt.as_slice(), None));
                     if let Some(dir) = &options.dump_dir
@@ -225,5 +313,11 @@ pub fn evaluate(
         },
         no_source,
         failed,
+        depth_final: (options.stage == Stage::Final).then(|| acc_final.mean().into()),
+        plane_ap: has_plane_gt.then(|| ap.mean()),
+        semantic_map: has_plane_gt.then(|| sem.result().map),
+        semantic_per_class: has_plane_gt.then(|| sem.result().per_class),
+        seg: has_plane_gt.then(|| seg.mean()),
+        detect_reconstruct_ms: (options.stage == Stage::Final).then(|| detect_ms / n),
     })
 }

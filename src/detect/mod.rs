@@ -1,0 +1,183 @@
+//! Plane instance detection from the target image alone, so it runs concurrently with plane MVS on
+//! the same frame (paper §3.1; the reference's Mask R-CNN branch, §5).
+//!
+//! The default [`RegionDetector`] is training-free: a graph-based over-segmentation of the colour
+//! image at working resolution into candidate regions, each with a binary mask, a soft mask σ (the
+//! fraction of its 3×3 neighbourhood inside the region, so σ ≈ 0.5 on the boundary) and a score from
+//! its size and compactness. Over-segmentation is deliberate: regions that lie on one plane are
+//! merged by the reconstruction stage once MVS planes exist, and candidates that are not planar are
+//! rejected there; classes are assigned there from geometry (gravity, height) too.
+
+pub mod segment;
+
+use crate::classes::PlaneClass;
+use crate::frame::PosedFrame;
+use crate::raster::Raster;
+use serde::{Deserialize, Serialize};
+
+/// One detected plane instance. Masks live on the detector's grid (`1/scale` of the image).
+#[derive(Debug, Clone)]
+pub struct PlaneInstance {
+    /// Box `[x0, y0, x1, y1)` in full-resolution pixels.
+    pub bbox: [u32; 4],
+    /// Detection score in (0, 1).
+    pub score: f32,
+    /// Binary mask on the detector grid.
+    pub mask: Raster<bool>,
+    /// Soft mask σ ∈ [0, 1] on the detector grid.
+    pub soft: Raster<f32>,
+    /// Semantic class, once known.
+    pub class: Option<PlaneClass>,
+}
+
+impl PlaneInstance {
+    /// Pixels in the binary mask.
+    pub fn area(&self) -> usize {
+        self.mask.as_slice().iter().filter(|m| **m).count()
+    }
+}
+
+/// What a detector returns for one frame.
+#[derive(Debug, Clone)]
+pub struct Detections {
+    /// Frame id.
+    pub frame_id: u64,
+    /// Detector grid is `1/scale` of the image.
+    pub scale: u32,
+    /// Region label per detector-grid pixel (`u32::MAX` where no instance).
+    pub labels: Raster<u32>,
+    /// Instances; `labels` value k refers to `instances[k]`.
+    pub instances: Vec<PlaneInstance>,
+}
+
+/// A plane-instance detector.
+pub trait Detector: Send + Sync {
+    /// Short name.
+    fn name(&self) -> &'static str;
+    /// Detects plane instance candidates in the target image.
+    fn detect(&self, frame: &PosedFrame) -> Detections;
+}
+
+/// Settings of the region detector.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct RegionConfig {
+    /// Detector grid is `1/scale` of the image. By default 4 (the MVS working resolution).
+    pub scale: u32,
+    /// Segmentation scale k (colour units): larger gives larger regions. By default 600.
+    pub k: f32,
+    /// Smallest region, detector-grid pixels. By default 60 (≈ 0.3 % of a 160×120 grid).
+    pub min_size: u32,
+}
+
+impl Default for RegionConfig {
+    fn default() -> Self {
+        Self {
+            scale: 4,
+            k: 600.0,
+            min_size: 60,
+        }
+    }
+}
+
+/// The training-free default detector.
+#[derive(Debug, Clone, Default)]
+pub struct RegionDetector {
+    /// Settings.
+    pub config: RegionConfig,
+}
+
+/// Box-downsampled colour (f32, 0–255, interleaved) of a frame.
+fn colour_downsampled(frame: &PosedFrame, scale: u32) -> (Vec<f32>, u32, u32) {
+    let (w, h) = frame.size();
+    let f = scale.max(1);
+    let (ww, wh) = ((w / f).max(1), (h / f).max(1));
+    let mut out = vec![0.0f32; ww as usize * wh as usize * 3];
+    let norm = 1.0 / (f * f) as f32;
+    for y in 0..wh {
+        for x in 0..ww {
+            let mut acc = [0.0f32; 3];
+            for dy in 0..f {
+                for dx in 0..f {
+                    let p = frame
+                        .rgb
+                        .get_pixel((x * f + dx).min(w - 1), (y * f + dy).min(h - 1));
+                    for (a, v) in acc.iter_mut().zip(p.0) {
+                        *a += f32::from(v);
+                    }
+                }
+            }
+            let i = 3 * (y * ww + x) as usize;
+            for (o, a) in out[i..i + 3].iter_mut().zip(acc) {
+                *o = a * norm;
+            }
+        }
+    }
+    (out, ww, wh)
+}
+
+impl Detector for RegionDetector {
+    fn name(&self) -> &'static str {
+        "regions"
+    }
+
+    fn detect(&self, frame: &PosedFrame) -> Detections {
+        let c = self.config;
+        let (rgb, w, h) = colour_downsampled(frame, c.scale);
+        let (labels, n) = segment::segment(&rgb, w, h, c.k, c.min_size);
+        let (wu, hu) = (w as usize, h as usize);
+        let mut boxes = vec![[u32::MAX, u32::MAX, 0u32, 0u32]; n];
+        let mut areas = vec![0usize; n];
+        for (i, &l) in labels.as_slice().iter().enumerate() {
+            let (x, y) = ((i % wu) as u32, (i / wu) as u32);
+            let b = &mut boxes[l as usize];
+            b[0] = b[0].min(x);
+            b[1] = b[1].min(y);
+            b[2] = b[2].max(x + 1);
+            b[3] = b[3].max(y + 1);
+            areas[l as usize] += 1;
+        }
+        let grid = (wu * hu) as f32;
+        let instances = (0..n)
+            .map(|k| {
+                let mask = Raster::from_fn(w, h, |x, y| *labels.get(x, y) == k as u32);
+                let soft = Raster::from_fn(w, h, |x, y| {
+                    let (mut inside, mut total) = (0u32, 0u32);
+                    for dy in -1i32..=1 {
+                        for dx in -1i32..=1 {
+                            let (xx, yy) = (x as i32 + dx, y as i32 + dy);
+                            if xx >= 0 && yy >= 0 && xx < w as i32 && yy < h as i32 {
+                                total += 1;
+                                inside += u32::from(*labels.get(xx as u32, yy as u32) == k as u32);
+                            }
+                        }
+                    }
+                    inside as f32 / total.max(1) as f32
+                });
+                let b = boxes[k];
+                let box_area = ((b[2] - b[0]) * (b[3] - b[1])).max(1) as f32;
+                // Large, compact regions are likelier planes; final scores come from reconstruction.
+                let fill = areas[k] as f32 / box_area;
+                let size = (areas[k] as f32 / (0.02 * grid)).min(1.0);
+                PlaneInstance {
+                    bbox: [
+                        b[0] * c.scale,
+                        b[1] * c.scale,
+                        b[2] * c.scale,
+                        b[3] * c.scale,
+                    ],
+                    score: (0.2 + 0.4 * fill + 0.4 * size).clamp(0.01, 0.99),
+                    mask,
+                    soft,
+                    class: None,
+                }
+            })
+            .collect();
+        Detections {
+            frame_id: frame.id,
+            scale: c.scale,
+            labels,
+            instances,
+        }
+    }
+}

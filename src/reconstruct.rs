@@ -1,0 +1,612 @@
+//! The join of plane MVS and detection (paper §3.3, `planemvs_reference.md` §6.1): instance-aware
+//! soft pooling of the per-pixel planes, merging of candidate regions that lie on one plane,
+//! rejection of non-planar regions, a calibrated score and a semantic class per plane, and the
+//! stitched piece-wise planar depth.
+//!
+//! Pooling is σ-weighted over the pixels with σ > 0.5 as at the reference's test time, with `q = −p`
+//! (so `qᵀX = 1` and `D = 1 / (qᵀ r)`). The reference averages q; our training-free MVS gives each
+//! pixel an accurate depth but a noisy orientation (≈ 10–20°), and the mean of such q's left union
+//! residuals of 4–17 % on coplanar regions, so the pooled plane is the σ-weighted least-squares
+//! plane through the pixels' inverse depths (`qᵀr = s`), whose normal equations add up when regions
+//! merge; the mean of q remains the fallback for degenerate regions. Stitching: where instance masks overlap the
+//! nearest positive plane depth wins; pixels outside every mask keep the pixel-planar depth.
+
+use crate::classes::PlaneClass;
+use crate::detect::{Detections, PlaneInstance};
+use crate::frame::PosedFrame;
+use crate::geometry::{CamPlane, WorldPlane};
+use crate::mvs::MvsOutput;
+use crate::raster::{DepthMap, Raster};
+use glam::{DVec3, Vec3};
+use serde::{Deserialize, Serialize};
+
+/// Reconstruction settings.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct ReconstructConfig {
+    /// World up direction (unit), when the world frame has gravity along an axis. By default +z
+    /// (synthetic recordings). `None` estimates it as the normal of the largest horizontal-looking
+    /// plane below the camera.
+    pub world_up: Option<[f64; 3]>,
+    /// A region is planar when the median relative inverse-depth residual of its pixels to its pooled
+    /// plane is below this. By default 0.06.
+    pub planarity_gate: f32,
+    /// Largest angle between the pooled normals of two regions merged into one plane, degrees (the
+    /// pooled normals of small regions are noisy; the union-planarity test decides). By default 25.
+    pub merge_angle_deg: f32,
+    /// Two regions merge when the median relative inverse-depth residual of their union to the
+    /// union's pooled plane is below this. By default 0.05.
+    pub merge_depth: f32,
+    /// Largest mean-colour difference (0–255 per channel, L2) for a merge. By default 60.
+    pub merge_colour: f32,
+    /// Smallest kept plane, fraction of the detector grid. By default 0.004.
+    pub min_area: f32,
+    /// Mask NMS: drop a mask whose overlap with a higher-scored kept mask, normalised by the kept
+    /// mask's area, reaches this (reference §5.4: 0.3).
+    pub mask_nms: f32,
+}
+
+impl Default for ReconstructConfig {
+    fn default() -> Self {
+        Self {
+            world_up: Some([0.0, 0.0, 1.0]),
+            planarity_gate: 0.06,
+            merge_angle_deg: 25.0,
+            merge_depth: 0.05,
+            merge_colour: 60.0,
+            min_area: 0.004,
+            mask_nms: 0.3,
+        }
+    }
+}
+
+/// One reconstructed plane.
+#[derive(Debug, Clone)]
+pub struct ReconstructedPlane {
+    /// Semantic class.
+    pub class: PlaneClass,
+    /// Calibrated score in (0, 1).
+    pub score: f32,
+    /// Pooled plane in the target camera (`p = −q`).
+    pub plane: CamPlane,
+    /// The same plane in the world frame.
+    pub world: Option<WorldPlane>,
+    /// Binary mask on the detector grid.
+    pub mask: Raster<bool>,
+    /// Median relative inverse-depth residual of its pixels.
+    pub residual: f32,
+}
+
+/// Everything reconstruction produces for one frame.
+#[derive(Debug, Clone)]
+pub struct Reconstruction {
+    /// Kept planes, by score (descending).
+    pub planes: Vec<ReconstructedPlane>,
+    /// Detector grid is `1/scale` of the image.
+    pub scale: u32,
+    /// Stitched planar depth at full resolution, metres (0 = invalid).
+    pub depth: DepthMap,
+    /// Candidate regions rejected as non-planar.
+    pub rejected_nonplanar: usize,
+}
+
+struct Candidate {
+    /// Σ σ q and Σ σ over σ > 0.5 (the reference's mean pooling, the fallback).
+    sq: DVec3,
+    s: f64,
+    /// Σ σ r rᵀ and Σ σ s r over σ > 0.5: normal equations of the σ-weighted least-squares plane
+    /// through the pixels' inverse depths (mergeable by addition).
+    ata: glam::DMat3,
+    atb: DVec3,
+    colour: DVec3,
+    colour_n: f64,
+    centroid: DVec3,
+    members: Vec<usize>,
+}
+
+impl Candidate {
+    fn empty() -> Self {
+        Self {
+            sq: DVec3::ZERO,
+            s: 0.0,
+            ata: glam::DMat3::ZERO,
+            atb: DVec3::ZERO,
+            colour: DVec3::ZERO,
+            colour_n: 0.0,
+            centroid: DVec3::ZERO,
+            members: Vec::new(),
+        }
+    }
+
+    /// The pooled plane `q` (`qᵀX = 1`): σ-weighted least squares of `qᵀr = s` over the pixels'
+    /// inverse depths, falling back to the σ-weighted mean of q when the pixels are degenerate.
+    fn q(&self) -> DVec3 {
+        let mean = self.sq / self.s.max(1e-12);
+        if self.ata.determinant().abs() > 1e-18 {
+            let q = self.ata.inverse() * self.atb;
+            if q.is_finite() {
+                return q;
+            }
+        }
+        mean
+    }
+
+    fn absorb(&mut self, other: Candidate) {
+        self.sq += other.sq;
+        self.s += other.s;
+        self.ata += other.ata;
+        self.atb += other.atb;
+        self.colour += other.colour;
+        self.colour_n += other.colour_n;
+        self.centroid += other.centroid;
+        self.members.extend(other.members);
+    }
+}
+
+fn union_find_root(parent: &mut [usize], mut x: usize) -> usize {
+    while parent[x] != x {
+        parent[x] = parent[parent[x]];
+        x = parent[x];
+    }
+    x
+}
+
+/// Reconstructs the planes of one frame from its detections and MVS output.
+pub fn reconstruct(
+    frame: &PosedFrame,
+    det: &Detections,
+    mvs: &MvsOutput,
+    config: &ReconstructConfig,
+) -> Reconstruction {
+    let (gw, gh) = det.labels.size();
+    let (mw, mh) = mvs.planes_work.size();
+    let k_grid = frame.intrinsics.downscaled(det.scale);
+    let n_grid = (gw * gh) as usize;
+    // Per-pixel q = −p on the detector grid (nearest MVS working pixel if the grids differ).
+    let q_at = |x: u32, y: u32| -> Vec3 {
+        let (xm, ym) = ((x * mw / gw).min(mw - 1), (y * mh / gh).min(mh - 1));
+        -Vec3::from_array(*mvs.planes_work.get(xm, ym))
+    };
+    let ray = |x: u32, y: u32| k_grid.ray(f64::from(x), f64::from(y));
+
+    // --- Soft pooling per candidate region ---
+    let mut cands: Vec<Candidate> = det.instances.iter().map(|_| Candidate::empty()).collect();
+    for (k, inst) in det.instances.iter().enumerate() {
+        cands[k].members.push(k);
+        for y in 0..gh {
+            for x in 0..gw {
+                if !*inst.mask.get(x, y) {
+                    continue;
+                }
+                let sigma = f64::from(*inst.soft.get(x, y));
+                let c = &mut cands[k];
+                c.centroid += DVec3::new(f64::from(x), f64::from(y), 1.0);
+                let p = frame.rgb.get_pixel(
+                    (x * det.scale).min(frame.rgb.width() - 1),
+                    (y * det.scale).min(frame.rgb.height() - 1),
+                );
+                c.colour += DVec3::new(f64::from(p.0[0]), f64::from(p.0[1]), f64::from(p.0[2]));
+                c.colour_n += 1.0;
+                if sigma > 0.5 {
+                    let q = q_at(x, y).as_dvec3();
+                    let r = ray(x, y);
+                    let s_pixel = q.dot(r);
+                    if q.is_finite() && s_pixel > 0.0 {
+                        c.sq += q * sigma;
+                        c.s += sigma;
+                        c.ata += glam::DMat3::from_cols(r * r.x, r * r.y, r * r.z) * sigma;
+                        c.atb += r * (s_pixel * sigma);
+                    }
+                }
+            }
+        }
+    }
+
+    // --- Merge adjacent candidates on one plane ---
+    // Two regions merge when their union is planar (median relative inverse-depth residual of the
+    // union's pixels to the pooled union plane below the gate), their normals agree and their mean
+    // colours are close (photometric consistency). Greedy, best union first, a few passes.
+    let labels = det.labels.as_slice();
+    let gwu = gw as usize;
+    let mut pixels: Vec<Vec<(u32, u32)>> = vec![Vec::new(); cands.len()];
+    for (i, &l) in labels.iter().enumerate() {
+        if (l as usize) < pixels.len() {
+            pixels[l as usize].push(((i % gwu) as u32, (i / gwu) as u32));
+        }
+    }
+    let mut pairs: Vec<(usize, usize)> = Vec::new();
+    for y in 0..gh as usize {
+        for x in 0..gwu {
+            let a = labels[y * gwu + x] as usize;
+            for (dx, dy) in [(1usize, 0usize), (0, 1)] {
+                let (xx, yy) = (x + dx, y + dy);
+                if xx < gwu && yy < gh as usize {
+                    let b = labels[yy * gwu + xx] as usize;
+                    if a != b && a < cands.len() && b < cands.len() {
+                        pairs.push((a.min(b), a.max(b)));
+                    }
+                }
+            }
+        }
+    }
+    pairs.sort_unstable();
+    pairs.dedup();
+    let residual_of = |q: DVec3, members: &[usize]| -> f32 {
+        let mut r: Vec<f32> = Vec::new();
+        for &m in members {
+            for &(x, y) in pixels[m].iter().step_by(2) {
+                let ray_xy = ray(x, y);
+                let s_plane = q.dot(ray_xy);
+                let s_pixel = f64::from(q_at(x, y).dot(ray_xy.as_vec3()));
+                if s_plane > 0.0 && s_pixel.is_finite() {
+                    r.push(((s_pixel - s_plane) / s_plane).abs() as f32);
+                }
+            }
+        }
+        if r.is_empty() {
+            return f32::INFINITY;
+        }
+        let mid = r.len() / 2;
+        *r.select_nth_unstable_by(mid, f32::total_cmp).1
+    };
+    let mut parent: Vec<usize> = (0..cands.len()).collect();
+    let cos_gate = f64::from(config.merge_angle_deg).to_radians().cos();
+    for _pass in 0..3 {
+        let mut roots: Vec<(usize, usize)> = pairs
+            .iter()
+            .map(|&(a, b)| {
+                (
+                    union_find_root(&mut parent, a),
+                    union_find_root(&mut parent, b),
+                )
+            })
+            .filter(|(a, b)| a != b)
+            .map(|(a, b)| (a.min(b), a.max(b)))
+            .collect();
+        roots.sort_unstable();
+        roots.dedup();
+        let mut scored: Vec<(f32, usize, usize)> = roots
+            .iter()
+            .filter_map(|&(a, b)| {
+                let (ca, cb) = (&cands[a], &cands[b]);
+                if ca.s <= 0.0 || cb.s <= 0.0 {
+                    return None;
+                }
+                let cos = ca.q().normalize_or_zero().dot(cb.q().normalize_or_zero());
+                let colour =
+                    (ca.colour / ca.colour_n.max(1.0) - cb.colour / cb.colour_n.max(1.0)).length();
+                let union = Candidate {
+                    sq: ca.sq + cb.sq,
+                    s: ca.s + cb.s,
+                    ata: ca.ata + cb.ata,
+                    atb: ca.atb + cb.atb,
+                    ..Candidate::empty()
+                };
+                let members: Vec<usize> = ca.members.iter().chain(&cb.members).copied().collect();
+                let r = residual_of(union.q(), &members);
+                if cos <= cos_gate || colour >= f64::from(config.merge_colour) {
+                    return None;
+                }
+                (r < config.merge_depth).then_some((r, a, b))
+            })
+            .collect();
+        if scored.is_empty() {
+            break;
+        }
+        scored.sort_by(|x, y| x.0.total_cmp(&y.0));
+        let mut touched = vec![false; cands.len()];
+        for (_, a, b) in scored {
+            let (ra, rb) = (
+                union_find_root(&mut parent, a),
+                union_find_root(&mut parent, b),
+            );
+            // One merge per region per pass: the scores of touched regions are stale.
+            if ra == rb || touched[ra] || touched[rb] {
+                continue;
+            }
+            touched[ra] = true;
+            touched[rb] = true;
+            parent[rb] = ra;
+            let moved = std::mem::replace(&mut cands[rb], Candidate::empty());
+            cands[ra].absorb(moved);
+        }
+    }
+
+    // --- Planarity, area, score, class ---
+    let pose = frame.world_from_cam;
+    let up_cam: Option<DVec3> = config
+        .world_up
+        .and_then(|u| DVec3::from_array(u).try_normalize())
+        .map(|u| pose.rotation.transpose() * u);
+    let mut rejected_nonplanar = 0;
+    struct Kept {
+        q: DVec3,
+        mask: Raster<bool>,
+        residual: f32,
+        area: usize,
+        colour: DVec3,
+        bbox: [u32; 4],
+    }
+    let mut kept: Vec<Kept> = Vec::new();
+    for (i, c) in cands.iter().enumerate() {
+        if union_find_root(&mut parent, i) != i || c.members.is_empty() || c.s <= 0.0 {
+            continue;
+        }
+        let q = c.q();
+        let mut mask = Raster::filled(gw, gh, false);
+        let mut residuals = Vec::new();
+        let mut bbox = [u32::MAX, u32::MAX, 0, 0];
+        for &m in &c.members {
+            let inst: &PlaneInstance = &det.instances[m];
+            for y in 0..gh {
+                for x in 0..gw {
+                    if *inst.mask.get(x, y) {
+                        *mask.get_mut(x, y) = true;
+                        bbox = [
+                            bbox[0].min(x),
+                            bbox[1].min(y),
+                            bbox[2].max(x + 1),
+                            bbox[3].max(y + 1),
+                        ];
+                        let r = ray(x, y);
+                        let s_plane = q.dot(r);
+                        let s_pixel = f64::from(q_at(x, y).dot(r.as_vec3()));
+                        if s_plane > 0.0 && s_pixel.is_finite() {
+                            residuals.push(((s_pixel - s_plane) / s_plane).abs() as f32);
+                        }
+                    }
+                }
+            }
+        }
+        let area = mask.as_slice().iter().filter(|m| **m).count();
+        if (area as f32) < config.min_area * n_grid as f32 || residuals.len() < area / 2 {
+            continue;
+        }
+        residuals.sort_by(f32::total_cmp);
+        let residual = residuals[residuals.len() / 2];
+        if residual > config.planarity_gate {
+            rejected_nonplanar += 1;
+            continue;
+        }
+        kept.push(Kept {
+            q,
+            mask,
+            residual,
+            area,
+            colour: c.colour / c.colour_n.max(1.0),
+            bbox,
+        });
+    }
+
+    // Floor: the farthest horizontal plane below the camera (its distance is the camera height).
+    let horizontal_below = |q: DVec3| -> Option<f64> {
+        let up = up_cam?;
+        let n = q.try_normalize()?; // points from the camera towards the plane
+        (n.dot(-up) > 25f64.to_radians().cos()).then(|| 1.0 / q.length())
+    };
+    let camera_height = kept
+        .iter()
+        .filter(|k| k.area as f64 > 0.03 * n_grid as f64)
+        .filter_map(|k| horizontal_below(k.q))
+        .fold(None, |m: Option<f64>, d| Some(m.map_or(d, |m| m.max(d))));
+
+    let mut planes: Vec<ReconstructedPlane> = Vec::new();
+    for k in kept {
+        let n = k.q.normalize_or_zero();
+        let dist = 1.0 / k.q.length().max(1e-9);
+        let area_frac = k.area as f64 / n_grid as f64;
+        let class = match up_cam {
+            Some(up) if n.dot(up) > 25f64.to_radians().cos() => None, // above the camera: ceiling
+            Some(up) if n.dot(-up) > 25f64.to_radians().cos() => {
+                let height = camera_height.map_or(0.0, |h| h - dist);
+                Some(if height < 0.15 {
+                    PlaneClass::Floor
+                } else if height < 0.35 {
+                    PlaneClass::Box
+                } else if height < 0.6 {
+                    if area_frac > 0.04 {
+                        PlaneClass::BedSofa
+                    } else {
+                        PlaneClass::Chair
+                    }
+                } else if height < 0.95 {
+                    PlaneClass::Table
+                } else {
+                    PlaneClass::Cabinet
+                })
+            }
+            Some(up) if n.dot(up).abs() < 25f64.to_radians().sin() => {
+                let bright = k.colour.x + k.colour.y + k.colour.z;
+                let (bw, bh) = (
+                    f64::from(k.bbox[2] - k.bbox[0]),
+                    f64::from(k.bbox[3] - k.bbox[1]),
+                );
+                Some(if area_frac > 0.06 {
+                    PlaneClass::Wall
+                } else if bright > 3.0 * 200.0 {
+                    PlaneClass::Window
+                } else if bright < 3.0 * 45.0 {
+                    PlaneClass::Monitor
+                } else if bh > 1.8 * bw && bh > 0.4 * f64::from(gh) {
+                    PlaneClass::Door
+                } else {
+                    PlaneClass::Picture
+                })
+            }
+            Some(_) => Some(PlaneClass::Box),
+            None => Some(if area_frac > 0.06 {
+                PlaneClass::Wall
+            } else {
+                PlaneClass::Picture
+            }),
+        };
+        let Some(class) = class else { continue };
+        let score = (0.3
+            + 0.4 * (1.0 - k.residual / config.planarity_gate)
+            + 0.3 * (area_frac / 0.03).min(1.0) as f32)
+            .clamp(0.05, 0.99);
+        let plane = CamPlane { p: -k.q };
+        planes.push(ReconstructedPlane {
+            class,
+            score,
+            world: plane.to_world(&pose),
+            plane,
+            mask: k.mask,
+            residual: k.residual,
+        });
+    }
+    planes.sort_by(|a, b| b.score.total_cmp(&a.score));
+    let planes = mask_nms(planes, config.mask_nms);
+    let instances: Vec<(&Raster<bool>, Vec3)> = planes
+        .iter()
+        .map(|p| (&p.mask, (-p.plane.p).as_vec3()))
+        .collect();
+    let depth = stitch_depth(frame, &mvs.depth, det.scale, &instances);
+    Reconstruction {
+        planes,
+        scale: det.scale,
+        depth,
+        rejected_nonplanar,
+    }
+}
+
+/// Mask NMS of the reference (§5.4): in score order, drop every mask whose overlap with a kept mask,
+/// divided by the kept mask's area, is at least `threshold`.
+pub fn mask_nms(planes: Vec<ReconstructedPlane>, threshold: f32) -> Vec<ReconstructedPlane> {
+    let mut kept: Vec<ReconstructedPlane> = Vec::new();
+    for p in planes {
+        let suppressed = kept.iter().any(|k| {
+            let area = k.mask.as_slice().iter().filter(|m| **m).count().max(1);
+            let inter = k
+                .mask
+                .as_slice()
+                .iter()
+                .zip(p.mask.as_slice())
+                .filter(|(a, b)| **a && **b)
+                .count();
+            inter as f32 / area as f32 >= threshold
+        });
+        if !suppressed {
+            kept.push(p);
+        }
+    }
+    kept
+}
+
+/// Stitched depth at full resolution: each instance (mask on the `1/scale` grid, `q = −p`) gives
+/// `D = 1/(qᵀ r)` inside its mask; where masks overlap the nearest positive depth wins; pixels
+/// outside every mask (or where no instance gives a positive depth) keep `pixel_depth`.
+pub fn stitch_depth(
+    frame: &PosedFrame,
+    pixel_depth: &DepthMap,
+    scale: u32,
+    instances: &[(&Raster<bool>, Vec3)],
+) -> DepthMap {
+    let (w, h) = frame.size();
+    let k = frame.intrinsics.k_inv_f32();
+    Raster::from_fn(w, h, |x, y| {
+        let (gx, gy) = (x / scale.max(1), y / scale.max(1));
+        let r = k * Vec3::new(x as f32, y as f32, 1.0);
+        let mut best = f32::INFINITY;
+        for (mask, q) in instances {
+            let (mw, mh) = mask.size();
+            if gx < mw && gy < mh && *mask.get(gx, gy) {
+                let d = 1.0 / q.dot(r);
+                if d > 1e-4 && d.is_finite() && d < best {
+                    best = d;
+                }
+            }
+        }
+        if best.is_finite() {
+            best
+        } else {
+            *pixel_depth.get(x, y)
+        }
+    })
+}
+
+/// Upsamples a detector-grid mask to full resolution (nearest).
+pub fn full_res_mask(mask: &Raster<bool>, scale: u32, width: u32, height: u32) -> Vec<bool> {
+    let (mw, mh) = mask.size();
+    let mut out = Vec::with_capacity(width as usize * height as usize);
+    for y in 0..height {
+        for x in 0..width {
+            let (gx, gy) = (
+                (x / scale.max(1)).min(mw - 1),
+                (y / scale.max(1)).min(mh - 1),
+            );
+            out.push(*mask.get(gx, gy));
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::{Intrinsics, Pose};
+
+    #[test]
+    fn overlapping_masks_stitch_to_the_nearest_plane_and_the_rest_keeps_pixel_depth() {
+        let k = Intrinsics::new(10.0, 10.0, 3.5, 3.5, 8, 8).unwrap();
+        let frame =
+            PosedFrame::new(0, 0, image::RgbImage::new(8, 8), None, k, Pose::IDENTITY).unwrap();
+        let pixel = Raster::filled(8, 8, 7.0f32);
+        // Two fronto planes at 2 m and 3 m (q = (0, 0, 1/Z)), masks overlapping in columns 2..4.
+        let a = Raster::from_fn(4, 4, |x, _| x < 2); // full-res columns 0..4
+        let b = Raster::from_fn(4, 4, |x, _| (1..3).contains(&x)); // full-res columns 2..6
+        let d = stitch_depth(
+            &frame,
+            &pixel,
+            2,
+            &[
+                (&b, Vec3::new(0.0, 0.0, 1.0 / 3.0)),
+                (&a, Vec3::new(0.0, 0.0, 0.5)),
+            ],
+        );
+        assert!((d.get(0, 0) - 2.0).abs() < 1e-5);
+        assert!(
+            (d.get(3, 0) - 2.0).abs() < 1e-5,
+            "overlap takes the nearer plane"
+        );
+        assert!((d.get(5, 0) - 3.0).abs() < 1e-5);
+        assert_eq!(*d.get(7, 0), 7.0, "outside every mask: pixel-planar depth");
+    }
+
+    #[test]
+    fn mask_nms_uses_the_kept_masks_area() {
+        let plane = |mask: Raster<bool>, score| ReconstructedPlane {
+            class: PlaneClass::Wall,
+            score,
+            plane: CamPlane::fronto_parallel(2.0),
+            world: None,
+            mask,
+            residual: 0.0,
+        };
+        // Kept A has 4 px; B overlaps 2 of them (50 % ≥ 30 %) → suppressed. C overlaps 1 (25 %) → kept.
+        let a = Raster::from_vec(
+            8,
+            1,
+            vec![true, true, true, true, false, false, false, false],
+        )
+        .unwrap();
+        let b =
+            Raster::from_vec(8, 1, vec![false, false, true, true, true, true, true, true]).unwrap();
+        let c = Raster::from_vec(
+            8,
+            1,
+            vec![false, false, false, true, true, true, true, true],
+        )
+        .unwrap();
+        let out = mask_nms(vec![plane(a, 0.9), plane(b, 0.8)], 0.3);
+        assert_eq!(out.len(), 1);
+        let a = Raster::from_vec(
+            8,
+            1,
+            vec![true, true, true, true, false, false, false, false],
+        )
+        .unwrap();
+        let out = mask_nms(vec![plane(a, 0.9), plane(c, 0.7)], 0.3);
+        assert_eq!(out.len(), 2);
+    }
+}
