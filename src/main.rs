@@ -310,7 +310,7 @@ fn print_stats(stats: &RunStats, extra: serde_json::Value, json: bool) -> Result
     println!(
         "stages           {} (not available yet: {})",
         stats.stages.join(" → "),
-        stats.stages_not_available.join(", ")
+        stats.stages_not_run.join(", ")
     );
     println!(
         "frames           {} in, {} processed, {} skipped (real-time policy), {} without a source, {} failed",

@@ -5,8 +5,9 @@
 //!            (keyframe   (matcher,
 //!             buffer)     rayon inside)
 //! ```
-//! Stages that have not landed yet (plane detection, reconstruction, fusion) are not run; the
-//! pipeline reports the stages it runs in [`RunStats::stages`].
+//! Plane detection and reconstruction are not wired into the stream yet and fusion has not landed;
+//! the pipeline reports the stages it runs in [`RunStats::stages`] and the others in
+//! [`RunStats::stages_not_run`].
 //!
 //! # Real-time policy
 //! In [`Mode::Realtime`] the expensive stage (plane MVS) drains its input and keeps the newest job
@@ -159,8 +160,10 @@ struct Counters {
 pub struct RunStats {
     /// Stages that ran.
     pub stages: Vec<&'static str>,
-    /// Stages of the design that have not landed and did not run.
-    pub stages_not_available: Vec<&'static str>,
+    /// Stages of the design this pipeline does not run yet (detection and reconstruction exist as
+    /// library stages and in `eval --stage final`, but are not wired into the stream; fusion has not
+    /// landed).
+    pub stages_not_run: Vec<&'static str>,
     /// Frames pushed in.
     pub frames_in: u64,
     /// Frames that went through plane MVS.
@@ -424,7 +427,7 @@ impl Pipeline {
         let processed = c.processed.load(Ordering::Relaxed);
         Ok(RunStats {
             stages: vec!["ingest", "select", "mvs", "sinks"],
-            stages_not_available: vec!["detect", "reconstruct", "fuse"],
+            stages_not_run: vec!["detect", "reconstruct", "fuse"],
             frames_in: c.frames_in.load(Ordering::Relaxed),
             frames_processed: processed,
             frames_skipped: c.skipped.load(Ordering::Relaxed),
