@@ -115,7 +115,9 @@ fn run_writes_an_rrd_that_reads_back_with_the_design_layout() {
     assert_eq!(v["frames_in"], 14);
     assert!(v["frames_processed"].as_u64().unwrap() >= 3, "{v}");
     let (messages, entities) = planemvs::viz::rrd_entities(&rrd).unwrap();
-    assert!(messages > 20);
+    // The SDK batches rows into chunks on a timer, so the message count depends on load: only
+    // its presence is checked; the entity layout is the real assertion.
+    assert!(messages > 0);
     for e in [
         "/world/camera",
         "/world/camera/rgb",
