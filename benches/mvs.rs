@@ -27,23 +27,17 @@ fn mvs(c: &mut Criterion) {
     let runs = 20;
     let mut sum = planemvs::mvs::MvsTimings::default();
     for _ in 0..runs {
-        let t = matcher.estimate(&frames[0], &sources).expect("mvs").timings;
-        sum.features_ms += t.features_ms;
-        sum.cost_volume_ms += t.cost_volume_ms;
-        sum.aggregation_ms += t.aggregation_ms;
-        sum.refinement_ms += t.refinement_ms;
-        sum.upsampling_ms += t.upsampling_ms;
-        sum.total_ms += t.total_ms;
+        sum.accumulate(&matcher.estimate(&frames[0], &sources).expect("mvs").timings);
     }
-    let n = runs as f64;
+    let m = sum.mean_of(runs);
     eprintln!(
         "mean of {runs}: total {:.1} ms = features {:.1} + cost volume {:.1} + aggregation {:.1} + refinement {:.1} + upsampling {:.1}",
-        sum.total_ms / n,
-        sum.features_ms / n,
-        sum.cost_volume_ms / n,
-        sum.aggregation_ms / n,
-        sum.refinement_ms / n,
-        sum.upsampling_ms / n
+        m.total_ms,
+        m.features_ms,
+        m.cost_volume_ms,
+        m.aggregation_ms,
+        m.refinement_ms,
+        m.upsampling_ms
     );
 }
 

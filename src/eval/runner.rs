@@ -283,12 +283,7 @@ pub fn evaluate(
                     }
                 }
                 let t = out.timings;
-                timing_sum.features_ms += t.features_ms;
-                timing_sum.cost_volume_ms += t.cost_volume_ms;
-                timing_sum.aggregation_ms += t.aggregation_ms;
-                timing_sum.refinement_ms += t.refinement_ms;
-                timing_sum.upsampling_ms += t.upsampling_ms;
-                timing_sum.total_ms += t.total_ms;
+                timing_sum.accumulate(&t);
             }
             Err(e) => {
                 eprintln!("frame index {ti}: {e}");
@@ -303,14 +298,7 @@ pub fn evaluate(
         frames: acc.images(),
         depth_pixel: acc.mean().into(),
         ms_per_frame: mean(timing_sum.total_ms),
-        mvs_timings_ms: MvsTimings {
-            features_ms: mean(timing_sum.features_ms),
-            cost_volume_ms: mean(timing_sum.cost_volume_ms),
-            aggregation_ms: mean(timing_sum.aggregation_ms),
-            refinement_ms: mean(timing_sum.refinement_ms),
-            upsampling_ms: mean(timing_sum.upsampling_ms),
-            total_ms: mean(timing_sum.total_ms),
-        },
+        mvs_timings_ms: timing_sum.mean_of(acc.images()),
         no_source,
         failed,
         depth_final: (options.stage == Stage::Final).then(|| acc_final.mean().into()),

@@ -210,6 +210,31 @@ pub struct MvsTimings {
     pub total_ms: f64,
 }
 
+impl MvsTimings {
+    /// Adds another run's timings (for means over frames).
+    pub fn accumulate(&mut self, t: &MvsTimings) {
+        self.features_ms += t.features_ms;
+        self.cost_volume_ms += t.cost_volume_ms;
+        self.aggregation_ms += t.aggregation_ms;
+        self.refinement_ms += t.refinement_ms;
+        self.upsampling_ms += t.upsampling_ms;
+        self.total_ms += t.total_ms;
+    }
+
+    /// Every field divided by `n` (the mean of `n` accumulated runs; unchanged for n = 0).
+    pub fn mean_of(&self, n: usize) -> MvsTimings {
+        let d = n.max(1) as f64;
+        MvsTimings {
+            features_ms: self.features_ms / d,
+            cost_volume_ms: self.cost_volume_ms / d,
+            aggregation_ms: self.aggregation_ms / d,
+            refinement_ms: self.refinement_ms / d,
+            upsampling_ms: self.upsampling_ms / d,
+            total_ms: self.total_ms / d,
+        }
+    }
+}
+
 /// What plane MVS produces for one target frame.
 #[derive(Debug, Clone)]
 pub struct MvsOutput {
