@@ -65,30 +65,20 @@ const FINE_OFFSETS: [f32; 7] = [-0.75, -0.5, -0.25, 0.0, 0.25, 0.5, 0.75];
 const CENTRE: usize = 3;
 
 impl Aggregator {
-    /// As [`Aggregator::costs`], with the exact per-pixel cost `exact(pixel, inverse depth)`.
-    fn exact_costs(
+    /// Aggregated costs of up to [`LANES`] candidates per pixel; `cost(i, lane)` is lane `lane`'s raw
+    /// cost at pixel i (lanes past `lanes` stay 0).
+    fn aggregate(
         &self,
-        exact: &(dyn Fn(usize, f32) -> f32 + Sync),
-        rays: &[Vec3],
+        n: usize,
         lanes: usize,
-        candidate: impl Fn(usize, usize) -> Vec3 + Sync,
+        cost: impl Fn(usize, usize) -> f32 + Sync,
     ) -> Vec<Lane> {
-        let mut slice: Vec<Lane> = (0..rays.len())
+        let mut slice: Vec<Lane> = (0..n)
             .into_par_iter()
             .map(|i| {
                 let mut c = [0.0f32; LANES];
                 for (l, v) in c.iter_mut().enumerate().take(lanes) {
-                    let s = -candidate(i, l).dot(rays[i]);
-                    let cost = if s > 0.0 {
-                        exact(i, s)
-                    } else {
-                        OUT_OF_RANGE_COST
-                    };
-                    *v = if cost < super::cost::INVALID_THRESHOLD {
-                        cost
-                    } else {
-                        UNSEEN_COST
-                    };
+                    *v = cost(i, l);
                 }
                 c
             })
@@ -98,8 +88,8 @@ impl Aggregator {
         slice
     }
 
-    /// Aggregated costs of up to [`LANES`] candidate planes per pixel: `candidate(i, lane)` is the
-    /// plane of lane `lane` at pixel i (`None` for unused lanes).
+    /// Aggregated costs of up to [`LANES`] candidate planes per pixel, read from the cost curves:
+    /// `candidate(i, lane)` is the plane of lane `lane` at pixel i.
     fn costs(
         &self,
         curves: &CostCurves,
@@ -107,19 +97,32 @@ impl Aggregator {
         lanes: usize,
         candidate: impl Fn(usize, usize) -> Vec3 + Sync,
     ) -> Vec<Lane> {
-        let mut slice: Vec<Lane> = (0..rays.len())
-            .into_par_iter()
-            .map(|i| {
-                let mut c = [0.0f32; LANES];
-                for (l, v) in c.iter_mut().enumerate().take(lanes) {
-                    *v = hypothesis_cost(curves, i, -candidate(i, l).dot(rays[i]));
-                }
-                c
-            })
-            .collect();
-        self.weights
-            .filter_weighted_lanes(&mut slice, &self.confidence, &self.norm);
-        slice
+        self.aggregate(rays.len(), lanes, |i, l| {
+            hypothesis_cost(curves, i, -candidate(i, l).dot(rays[i]))
+        })
+    }
+
+    /// As [`Aggregator::costs`], with the exact per-pixel cost `exact(pixel, inverse depth)`.
+    fn exact_costs(
+        &self,
+        exact: &(dyn Fn(usize, f32) -> f32 + Sync),
+        rays: &[Vec3],
+        lanes: usize,
+        candidate: impl Fn(usize, usize) -> Vec3 + Sync,
+    ) -> Vec<Lane> {
+        self.aggregate(rays.len(), lanes, |i, l| {
+            let s = -candidate(i, l).dot(rays[i]);
+            let cost = if s > 0.0 {
+                exact(i, s)
+            } else {
+                OUT_OF_RANGE_COST
+            };
+            if cost < super::cost::INVALID_THRESHOLD {
+                cost
+            } else {
+                UNSEEN_COST
+            }
+        })
     }
 }
 
