@@ -1,0 +1,1040 @@
+//! The global plane map: per-frame plane observations fused into persistent planes with stable ids.
+//!
+//! Each [`GlobalPlane`] accumulates the weighted first and second moments of the world points of its
+//! observations; its plane is their total-least-squares fit, so the fit of two merged planes is
+//! exactly the fit of all their points, and its spread along the normal is the uncertainty. Its
+//! extent is an occupancy grid on the plane ([`extent`]).
+//!
+//! Per frame ([`PlaneMap::integrate`]): every observation looks up the planes whose cells share a
+//! voxel of a spatial hash with its points (so the cost does not grow with the map), and goes to the
+//! best one that passes three gates: normal angle, mean point-to-plane distance and overlap of its
+//! points with the plane's extent. The angle and offset gates widen with the plane's standard error
+//! and with the observation's depth (far planes tolerate more); they do not widen with the plane's
+//! spread, which would let one inconsistent plane absorb ever more observations. Observations that match nothing start a
+//! tentative plane. Planes touched in the frame are then tested against their neighbours with the
+//! same gates and merged when they are one plane (the older, confirmed id survives). A tentative plane
+//! becomes confirmed (event `Added`) after a few observations; one never confirmed within a number of
+//! frames of its last sighting is removed (`Removed`). Memory is bounded by the area seen: merging
+//! keeps one plane per surface, every extent is capped, and tentative planes expire.
+
+pub mod extent;
+pub mod observation;
+
+pub use extent::{Extent, PlaneBasis, Polygon2, Shape};
+pub use observation::{ObserveConfig, PlaneObservation, observe};
+
+use crate::classes::{NUM_CLASSES, PlaneClass};
+use crate::geometry::WorldPlane;
+use crate::geometry::plane::symmetric_eigen3;
+use extent::FxMap;
+use glam::{DVec2, DVec3};
+use serde::{Deserialize, Serialize};
+use std::collections::{BTreeMap, VecDeque};
+
+/// Fusion settings.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct FusionConfig {
+    /// Side of an extent cell, m.
+    pub cell_m: f64,
+    /// Normal-angle gate for association and merging, degrees (widened by twice the plane's
+    /// standard error).
+    pub angle_gate_deg: f64,
+    /// Offset gate: mean point-to-plane distance, m, plus `offset_gate_per_m` × the observation's
+    /// median depth, plus twice the plane's standard error.
+    pub offset_gate_m: f64,
+    /// Depth-proportional part of the offset gate (relative depth error of one frame).
+    pub offset_gate_per_m: f64,
+    /// Smallest fraction of an observation's points that must fall on (or within
+    /// `overlap_radius_cells` of) the plane's extent.
+    pub min_overlap: f64,
+    /// Neighbourhood of the overlap test, cells.
+    pub overlap_radius_cells: i32,
+    /// Two planes touching in at least this many sampled cells (or `min_overlap` of them) are
+    /// merged when their geometry agrees.
+    pub merge_min_cells: usize,
+    /// Observations before a plane is confirmed.
+    pub confirm_observations: u32,
+    /// … and the cameras that saw it must lie at least this far apart, m: an MVS error repeats
+    /// in neighbouring views of one spot, a real surface stays put as the camera moves.
+    pub confirm_view_span_m: f64,
+    /// A tentative plane unseen for this many frames is removed.
+    pub tentative_ttl_frames: u64,
+    /// Voxel of the spatial index, m.
+    pub index_voxel_m: f64,
+    /// Points (and cells) sampled per gate test.
+    pub gate_samples: usize,
+    /// Most cells per plane extent (beyond it only geometry and counts are updated).
+    pub max_cells_per_plane: usize,
+    /// Cells with fewer hits are left out of polygons and meshes.
+    pub min_hits: u32,
+    /// Extent components smaller than this many cells are dropped as speckle.
+    pub min_component_cells: usize,
+    /// Polygon simplification tolerance, cells.
+    pub simplify_cells: f64,
+}
+
+impl Default for FusionConfig {
+    fn default() -> Self {
+        Self {
+            cell_m: 0.05,
+            angle_gate_deg: 10.0,
+            offset_gate_m: 0.05,
+            offset_gate_per_m: 0.02,
+            min_overlap: 0.1,
+            overlap_radius_cells: 2,
+            merge_min_cells: 10,
+            confirm_observations: 3,
+            confirm_view_span_m: 0.3,
+            tentative_ttl_frames: 30,
+            index_voxel_m: 0.5,
+            gate_samples: 200,
+            max_cells_per_plane: 400_000,
+            min_hits: 1,
+            min_component_cells: 6,
+            simplify_cells: 0.75,
+        }
+    }
+}
+
+/// When a plane was seen.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Sighting {
+    /// Frame id.
+    pub frame_id: u64,
+    /// Capture time, ns.
+    pub timestamp_ns: i64,
+}
+
+/// A change of the map.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(tag = "event", rename_all = "lowercase")]
+pub enum MapEvent {
+    /// A plane was confirmed and is now part of the map.
+    Added {
+        /// Plane id.
+        id: u64,
+    },
+    /// A confirmed plane took in new observations.
+    Updated {
+        /// Plane id.
+        id: u64,
+    },
+    /// Confirmed plane `from` turned out to be part of `into` and is gone.
+    Merged {
+        /// The absorbed plane.
+        from: u64,
+        /// The surviving plane.
+        into: u64,
+    },
+    /// A plane never confirmed expired.
+    Removed {
+        /// Plane id.
+        id: u64,
+    },
+}
+
+/// Weighted first and second moments of a point set (mergeable by the parallel-axis rule).
+#[derive(Debug, Clone, Copy, Default)]
+struct Moments {
+    w: f64,
+    mean: DVec3,
+    /// Σ w (x − mean)(x − mean)ᵀ, row-major.
+    scatter: [[f64; 3]; 3],
+}
+
+impl Moments {
+    fn of(points: &[DVec3], weights: &[f64]) -> Self {
+        let w: f64 = weights.iter().sum();
+        if w <= 0.0 {
+            return Self::default();
+        }
+        let mean = points
+            .iter()
+            .zip(weights)
+            .map(|(p, w)| *p * *w)
+            .sum::<DVec3>()
+            / w;
+        let mut scatter = [[0.0; 3]; 3];
+        for (p, wi) in points.iter().zip(weights) {
+            let d = (*p - mean).to_array();
+            for i in 0..3 {
+                for j in 0..3 {
+                    scatter[i][j] += wi * d[i] * d[j];
+                }
+            }
+        }
+        Self { w, mean, scatter }
+    }
+
+    fn merge(&mut self, o: &Moments) {
+        let w = self.w + o.w;
+        if w <= 0.0 {
+            return;
+        }
+        let d = (o.mean - self.mean).to_array();
+        let k = self.w * o.w / w;
+        for i in 0..3 {
+            for j in 0..3 {
+                self.scatter[i][j] += o.scatter[i][j] + k * d[i] * d[j];
+            }
+        }
+        self.mean = (self.mean * self.w + o.mean * o.w) / w;
+        self.w = w;
+    }
+
+    /// The TLS plane (normal oriented like `like`) and the per-weight eigenvalues, ascending.
+    fn fit(&self, like: DVec3) -> Option<(WorldPlane, [f64; 3])> {
+        if self.w <= 0.0 {
+            return None;
+        }
+        let c = self.scatter.map(|row| row.map(|v| v / self.w));
+        let (values, vectors) = symmetric_eigen3(c);
+        if !(values[2].is_finite() && values[1] > 1e-10) {
+            return None;
+        }
+        let n = vectors[0].try_normalize()?;
+        let plane = WorldPlane::new(n, -n.dot(self.mean))?.oriented_like(like);
+        Some((plane, values))
+    }
+}
+
+/// One persistent plane of the map.
+#[derive(Debug, Clone)]
+pub struct GlobalPlane {
+    /// Stable id (never reused).
+    pub id: u64,
+    /// The plane (`normalᵀX + offset = 0`), normal towards the cameras that saw it.
+    pub plane: WorldPlane,
+    /// RMS distance of the fused points to the plane, m: how much the observations disagree.
+    pub spread_m: f64,
+    /// Tilt that the spread amounts to over the plane's in-plane extent, radians.
+    pub tilt_spread_rad: f64,
+    /// Sum of point weights fused.
+    pub weight: f64,
+    /// Per-frame observations fused (merges add up).
+    pub observations: u32,
+    /// Class votes (score × points), by class id − 1.
+    pub votes: [f64; NUM_CLASSES],
+    /// Mean colour of the observed pixels.
+    pub colour: [f32; 3],
+    /// First sighting.
+    pub first_seen: Sighting,
+    /// Last sighting.
+    pub last_seen: Sighting,
+    /// Whether the plane is confirmed (part of the published map).
+    pub confirmed: bool,
+    /// Camera centre of the first sighting.
+    pub first_camera: DVec3,
+    /// Largest distance of an observing camera from `first_camera`, m.
+    pub view_span_m: f64,
+    /// Occupancy on the plane.
+    pub extent: Extent,
+    moments: Moments,
+    /// Index voxels its cells lie in.
+    voxels: Vec<Voxel>,
+    /// Frame counter at the last sighting (for expiry).
+    last_frame: u64,
+}
+
+impl GlobalPlane {
+    /// The voted class.
+    pub fn class(&self) -> PlaneClass {
+        let best = (0..NUM_CLASSES)
+            .max_by(|&a, &b| self.votes[a].total_cmp(&self.votes[b]))
+            .unwrap_or(0);
+        PlaneClass::ALL[best]
+    }
+
+    /// Standard error of the offset, m (spread over √observations).
+    pub fn offset_sigma_m(&self) -> f64 {
+        self.spread_m / f64::from(self.observations.max(1)).sqrt()
+    }
+
+    /// Standard error of the normal, degrees.
+    pub fn normal_sigma_deg(&self) -> f64 {
+        self.tilt_spread_rad.to_degrees() / f64::from(self.observations.max(1)).sqrt()
+    }
+
+    /// The occupied region (closed, despeckled).
+    pub fn shape(&self, config: &FusionConfig) -> Shape {
+        self.extent
+            .shape(config.min_hits, config.min_component_cells)
+    }
+
+    /// Projects an in-plane point of the extent's frame onto the fitted plane.
+    pub fn point_3d(&self, p: DVec2) -> DVec3 {
+        let x = self.extent.basis().to_3d(p);
+        x - self.plane.normal * self.plane.signed_distance(x)
+    }
+
+    /// A full description of the plane for sinks and export (boundary and mesh computed here).
+    pub fn snapshot(&self, config: &FusionConfig) -> PlaneSnapshot {
+        let shape = self.shape(config);
+        let to3 = |p: DVec2| self.point_3d(p).to_array();
+        let polygons = shape
+            .polygons(config.simplify_cells)
+            .into_iter()
+            .map(|p| Polygon3 {
+                outer: p.outer.iter().map(|v| to3(*v)).collect(),
+                holes: p
+                    .holes
+                    .iter()
+                    .map(|h| h.iter().map(|v| to3(*v)).collect())
+                    .collect(),
+            })
+            .collect();
+        let mut mesh = PlaneMesh::default();
+        for [a, b] in shape.rectangles() {
+            let base = mesh.vertices.len() as u32;
+            for corner in [a, DVec2::new(b.x, a.y), b, DVec2::new(a.x, b.y)] {
+                mesh.vertices
+                    .push(self.point_3d(corner).as_vec3().to_array());
+            }
+            mesh.triangles.push([base, base + 1, base + 2]);
+            mesh.triangles.push([base, base + 2, base + 3]);
+        }
+        PlaneSnapshot {
+            id: self.id,
+            confirmed: self.confirmed,
+            class: self.class(),
+            colour: self.colour.map(|c| c.round().clamp(0.0, 255.0) as u8),
+            normal: self.plane.normal.to_array(),
+            offset: self.plane.offset,
+            offset_sigma_m: self.offset_sigma_m(),
+            normal_sigma_deg: self.normal_sigma_deg(),
+            spread_m: self.spread_m,
+            observations: self.observations,
+            weight: self.weight,
+            first_seen: self.first_seen,
+            last_seen: self.last_seen,
+            area_m2: shape.area_m2(),
+            polygons,
+            mesh,
+        }
+    }
+}
+
+/// A polygon in world coordinates: outer ring and holes (rings not closed).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Polygon3 {
+    /// Outer ring (counter-clockwise seen from the normal's side).
+    pub outer: Vec<[f64; 3]>,
+    /// Holes (clockwise).
+    pub holes: Vec<Vec<[f64; 3]>>,
+}
+
+/// A triangle mesh of a plane's extent.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct PlaneMesh {
+    /// Vertices, world metres.
+    pub vertices: Vec<[f32; 3]>,
+    /// Triangles, counter-clockwise seen from the normal's side.
+    pub triangles: Vec<[u32; 3]>,
+}
+
+/// Everything about one plane at one moment, for sinks and export.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PlaneSnapshot {
+    /// Stable id.
+    pub id: u64,
+    /// Confirmed (published) or tentative.
+    pub confirmed: bool,
+    /// Voted class.
+    pub class: PlaneClass,
+    /// Mean observed colour.
+    pub colour: [u8; 3],
+    /// Unit normal (towards the observing cameras).
+    pub normal: [f64; 3],
+    /// Offset: `normalᵀX + offset = 0`.
+    pub offset: f64,
+    /// Standard error of the offset, m.
+    pub offset_sigma_m: f64,
+    /// Standard error of the normal, degrees.
+    pub normal_sigma_deg: f64,
+    /// RMS disagreement of the fused observations, m.
+    pub spread_m: f64,
+    /// Observations fused.
+    pub observations: u32,
+    /// Sum of point weights.
+    pub weight: f64,
+    /// First sighting.
+    pub first_seen: Sighting,
+    /// Last sighting.
+    pub last_seen: Sighting,
+    /// Area of the extent, m².
+    pub area_m2: f64,
+    /// Boundary polygons.
+    pub polygons: Vec<Polygon3>,
+    /// Triangulated extent.
+    pub mesh: PlaneMesh,
+}
+
+type Voxel = (i32, i32, i32);
+
+/// What one frame's integration changed.
+#[derive(Debug, Clone, Default)]
+pub struct IntegrateOutcome {
+    /// Events, in order.
+    pub events: Vec<MapEvent>,
+    /// Ids of planes that took observations or absorbed another plane this frame (still present).
+    pub touched: Vec<u64>,
+    /// Observations that started a new plane.
+    pub created: usize,
+}
+
+/// The global plane map.
+#[derive(Debug, Clone)]
+pub struct PlaneMap {
+    config: FusionConfig,
+    planes: BTreeMap<u64, GlobalPlane>,
+    index: FxMap<Voxel, Vec<u64>>,
+    /// (frame counter at last check, id) of tentative planes, oldest first.
+    expiry: VecDeque<(u64, u64)>,
+    next_id: u64,
+    frames: u64,
+}
+
+/// The gate quantities between an observation (or plane) and a plane.
+#[derive(Debug, Clone, Copy)]
+struct GateTest {
+    angle_rad: f64,
+    distance_m: f64,
+    overlap: f64,
+    near_samples: usize,
+}
+
+impl PlaneMap {
+    /// An empty map.
+    pub fn new(config: FusionConfig) -> Self {
+        Self {
+            config,
+            planes: BTreeMap::new(),
+            index: FxMap::default(),
+            expiry: VecDeque::new(),
+            next_id: 1,
+            frames: 0,
+        }
+    }
+
+    /// The settings.
+    pub fn config(&self) -> &FusionConfig {
+        &self.config
+    }
+
+    /// Every plane, tentative ones included, by id.
+    pub fn planes(&self) -> impl Iterator<Item = &GlobalPlane> {
+        self.planes.values()
+    }
+
+    /// Confirmed planes, by id.
+    pub fn confirmed(&self) -> impl Iterator<Item = &GlobalPlane> {
+        self.planes.values().filter(|p| p.confirmed)
+    }
+
+    /// A plane by id.
+    pub fn get(&self, id: u64) -> Option<&GlobalPlane> {
+        self.planes.get(&id)
+    }
+
+    /// Number of planes (tentative included).
+    pub fn len(&self) -> usize {
+        self.planes.len()
+    }
+
+    /// Whether the map has no plane.
+    pub fn is_empty(&self) -> bool {
+        self.planes.is_empty()
+    }
+
+    /// Frames integrated.
+    pub fn frames(&self) -> u64 {
+        self.frames
+    }
+
+    fn voxel_of(&self, x: DVec3) -> Voxel {
+        let v = x / self.config.index_voxel_m;
+        (v.x.floor() as i32, v.y.floor() as i32, v.z.floor() as i32)
+    }
+
+    /// Planes with cells in the voxels of `points`, probed half a voxel either side along `normal`
+    /// too (a plane off by a few centimetres may sit across a voxel boundary).
+    fn candidates(&self, points: &[DVec3], normal: DVec3, exclude: Option<u64>) -> Vec<u64> {
+        let mut ids: Vec<u64> = Vec::new();
+        let mut last = [None; 3];
+        let h = normal * (self.config.index_voxel_m / 2.0);
+        for p in points {
+            for (k, q) in [*p, *p + h, *p - h].into_iter().enumerate() {
+                let v = self.voxel_of(q);
+                if last[k] == Some(v) {
+                    continue;
+                }
+                last[k] = Some(v);
+                if let Some(list) = self.index.get(&v) {
+                    ids.extend(list.iter().filter(|id| Some(**id) != exclude));
+                }
+            }
+        }
+        ids.sort_unstable();
+        ids.dedup();
+        ids
+    }
+
+    fn test(&self, plane: &GlobalPlane, normal: DVec3, samples: &[DVec3]) -> GateTest {
+        let angle_rad = normal.dot(plane.plane.normal).clamp(-1.0, 1.0).acos();
+        let r = self.config.overlap_radius_cells;
+        let mut dist = 0.0;
+        let mut near = 0usize;
+        for p in samples {
+            dist += plane.plane.signed_distance(*p).abs();
+            near += usize::from(plane.extent.near(plane.extent.cell_of(*p), r));
+        }
+        let n = samples.len().max(1) as f64;
+        GateTest {
+            angle_rad,
+            distance_m: dist / n,
+            overlap: near as f64 / n,
+            near_samples: near,
+        }
+    }
+
+    fn angle_gate(&self, plane: &GlobalPlane) -> f64 {
+        self.config.angle_gate_deg.to_radians() + 2.0 * plane.normal_sigma_deg().to_radians()
+    }
+
+    fn offset_gate(&self, plane: &GlobalPlane, depth_m: f64) -> f64 {
+        self.config.offset_gate_m
+            + self.config.offset_gate_per_m * depth_m
+            + 2.0 * plane.offset_sigma_m()
+    }
+
+    /// Fuses one frame's observations; returns what changed. Cost is bounded by the observations
+    /// and their neighbourhoods, not by the map size.
+    pub fn integrate(&mut self, observations: &[PlaneObservation]) -> IntegrateOutcome {
+        self.frames += 1;
+        let mut out = IntegrateOutcome::default();
+        let mut touched: Vec<(u64, Vec<DVec3>, f64)> = Vec::new();
+        for obs in observations {
+            let step = obs
+                .points
+                .len()
+                .div_ceil(self.config.gate_samples.max(1))
+                .max(1);
+            let samples: Vec<DVec3> = obs.points.iter().step_by(step).copied().collect();
+            let mut best: Option<(f64, u64)> = None;
+            for id in self.candidates(&samples, obs.plane.normal, None) {
+                let Some(plane) = self.planes.get(&id) else {
+                    continue;
+                };
+                let g = self.test(plane, obs.plane.normal, &samples);
+                let (ga, go) = (
+                    self.angle_gate(plane),
+                    self.offset_gate(plane, obs.median_depth_m),
+                );
+                if g.angle_rad < ga && g.distance_m < go && g.overlap >= self.config.min_overlap {
+                    let cost = g.angle_rad / ga + g.distance_m / go + (1.0 - g.overlap);
+                    if best.is_none_or(|(c, _)| cost < c) {
+                        best = Some((cost, id));
+                    }
+                }
+            }
+            let id = match best {
+                Some((_, id)) => id,
+                None => {
+                    out.created += 1;
+                    self.create(obs)
+                }
+            };
+            self.absorb_observation(id, obs);
+            match touched.iter_mut().find(|(t, _, _)| *t == id) {
+                Some((_, s, d)) => {
+                    s.extend(samples);
+                    *d = d.max(obs.median_depth_m);
+                }
+                None => touched.push((id, samples, obs.median_depth_m)),
+            }
+        }
+        // Merge touched planes with neighbours that turn out to be the same plane.
+        let mut merged_into: FxMap<u64, u64> = FxMap::default();
+        for (id, samples, depth) in &touched {
+            let mut id = *id;
+            while let Some(&to) = merged_into.get(&id) {
+                id = to;
+            }
+            let Some(normal) = self.planes.get(&id).map(|p| p.plane.normal) else {
+                continue;
+            };
+            for other in self.candidates(samples, normal, Some(id)) {
+                let (Some(a), Some(b)) = (self.planes.get(&id), self.planes.get(&other)) else {
+                    continue;
+                };
+                if !self.same_plane(a, b, *depth) {
+                    continue;
+                }
+                let a_first =
+                    (a.confirmed, std::cmp::Reverse(a.id)) > (b.confirmed, std::cmp::Reverse(b.id));
+                let (keep, gone) = if a_first { (id, other) } else { (other, id) };
+                let was_confirmed = self.merge(keep, gone);
+                if was_confirmed {
+                    out.events.push(MapEvent::Merged {
+                        from: gone,
+                        into: keep,
+                    });
+                }
+                merged_into.insert(gone, keep);
+                id = keep;
+            }
+        }
+        // Confirmation and update events for what is still present.
+        let mut seen: Vec<u64> = Vec::new();
+        for (id, _, _) in &touched {
+            let mut id = *id;
+            while let Some(&to) = merged_into.get(&id) {
+                id = to;
+            }
+            if seen.contains(&id) {
+                continue;
+            }
+            seen.push(id);
+            let Some(p) = self.planes.get_mut(&id) else {
+                continue;
+            };
+            if !p.confirmed
+                && p.observations >= self.config.confirm_observations
+                && p.view_span_m >= self.config.confirm_view_span_m
+            {
+                p.confirmed = true;
+                out.events.push(MapEvent::Added { id });
+            } else if p.confirmed {
+                out.events.push(MapEvent::Updated { id });
+            }
+        }
+        self.expire(&mut out.events);
+        out.touched = seen;
+        out
+    }
+
+    fn same_plane(&self, a: &GlobalPlane, b: &GlobalPlane, depth_m: f64) -> bool {
+        // Test the smaller plane's cells against the larger plane.
+        let (small, large) = if a.extent.len() <= b.extent.len() {
+            (a, b)
+        } else {
+            (b, a)
+        };
+        let samples: Vec<DVec3> = small
+            .extent
+            .sample(self.config.gate_samples)
+            .map(|(c, _)| small.point_3d_of_cell(c))
+            .collect();
+        if samples.is_empty() {
+            return false;
+        }
+        let g = self.test(large, small.plane.normal, &samples);
+        let angle_gate = self.config.angle_gate_deg.to_radians()
+            + 2.0
+                * small
+                    .normal_sigma_deg()
+                    .max(large.normal_sigma_deg())
+                    .to_radians();
+        let offset_gate = self.config.offset_gate_m
+            + self.config.offset_gate_per_m * depth_m
+            + 2.0 * small.offset_sigma_m().max(large.offset_sigma_m());
+        g.angle_rad < angle_gate
+            && g.distance_m < offset_gate
+            && (g.overlap >= self.config.min_overlap
+                || g.near_samples >= self.config.merge_min_cells)
+    }
+
+    fn create(&mut self, obs: &PlaneObservation) -> u64 {
+        let id = self.next_id;
+        self.next_id += 1;
+        let moments = Moments::of(&obs.points, &obs.weights);
+        let origin = moments.mean - obs.plane.normal * obs.plane.signed_distance(moments.mean);
+        let seen = Sighting {
+            frame_id: obs.frame_id,
+            timestamp_ns: obs.timestamp_ns,
+        };
+        self.planes.insert(
+            id,
+            GlobalPlane {
+                id,
+                plane: obs.plane,
+                spread_m: 0.0,
+                tilt_spread_rad: 0.0,
+                weight: 0.0,
+                observations: 0,
+                votes: [0.0; NUM_CLASSES],
+                colour: obs.colour,
+                first_seen: seen,
+                last_seen: seen,
+                confirmed: false,
+                first_camera: obs.camera,
+                view_span_m: 0.0,
+                extent: Extent::new(
+                    PlaneBasis::new(obs.plane.normal, origin),
+                    self.config.cell_m,
+                ),
+                moments: Moments::default(),
+                voxels: Vec::new(),
+                last_frame: self.frames,
+            },
+        );
+        self.expiry.push_back((self.frames, id));
+        id
+    }
+
+    /// Registers a new cell's voxel in the index.
+    fn index_cell(
+        index: &mut FxMap<Voxel, Vec<u64>>,
+        voxels: &mut Vec<Voxel>,
+        id: u64,
+        voxel: Voxel,
+    ) {
+        if !voxels.contains(&voxel) {
+            voxels.push(voxel);
+            index.entry(voxel).or_default().push(id);
+        }
+    }
+
+    fn absorb_observation(&mut self, id: u64, obs: &PlaneObservation) {
+        let max_cells = self.config.max_cells_per_plane;
+        let voxel_m = self.config.index_voxel_m;
+        let frames = self.frames;
+        let Some(plane) = self.planes.get_mut(&id) else {
+            return;
+        };
+        let m = Moments::of(&obs.points, &obs.weights);
+        let n_points = obs.points.len() as f64;
+        let total = plane.weight + m.w;
+        if total > 0.0 {
+            let a = (m.w / total) as f32;
+            for (c, o) in plane.colour.iter_mut().zip(obs.colour) {
+                *c += (o - *c) * a;
+            }
+        }
+        plane.moments.merge(&m);
+        plane.weight = total;
+        plane.votes[usize::from(obs.class.id() - 1)] += f64::from(obs.score) * n_points;
+        plane.observations += 1;
+        plane.last_seen = Sighting {
+            frame_id: obs.frame_id,
+            timestamp_ns: obs.timestamp_ns,
+        };
+        plane.last_frame = frames;
+        plane.view_span_m = plane
+            .view_span_m
+            .max(plane.first_camera.distance(obs.camera));
+        Self::refit(plane);
+        let mut last_cell = None;
+        for p in &obs.points {
+            let cell = plane.extent.cell_of(*p);
+            if last_cell == Some(cell) {
+                plane.extent.add(cell, 1);
+                continue;
+            }
+            last_cell = Some(cell);
+            if plane.extent.len() >= max_cells && plane.extent.hits(cell) == 0 {
+                continue;
+            }
+            if plane.extent.add(cell, 1) {
+                let v = plane.extent.cell_centre(cell) / voxel_m;
+                let voxel = (v.x.floor() as i32, v.y.floor() as i32, v.z.floor() as i32);
+                Self::index_cell(&mut self.index, &mut plane.voxels, id, voxel);
+            }
+        }
+    }
+
+    fn refit(plane: &mut GlobalPlane) {
+        if let Some((fit, values)) = plane.moments.fit(plane.plane.normal) {
+            plane.plane = fit;
+            plane.spread_m = values[0].max(0.0).sqrt();
+            plane.tilt_spread_rad = (values[0].max(0.0) / values[1]).sqrt().atan();
+        }
+    }
+
+    /// Moves `gone` into `keep`; returns whether `gone` was confirmed.
+    fn merge(&mut self, keep: u64, gone: u64) -> bool {
+        let Some(g) = self.planes.remove(&gone) else {
+            return false;
+        };
+        for v in &g.voxels {
+            if let Some(list) = self.index.get_mut(v) {
+                list.retain(|id| *id != gone);
+                if list.is_empty() {
+                    self.index.remove(v);
+                }
+            }
+        }
+        let voxel_m = self.config.index_voxel_m;
+        let max_cells = self.config.max_cells_per_plane;
+        let Some(k) = self.planes.get_mut(&keep) else {
+            return g.confirmed;
+        };
+        let total = k.weight + g.weight;
+        if total > 0.0 {
+            let a = (g.weight / total) as f32;
+            for (c, o) in k.colour.iter_mut().zip(g.colour) {
+                *c += (o - *c) * a;
+            }
+        }
+        k.moments.merge(&g.moments);
+        k.weight = total;
+        for (v, o) in k.votes.iter_mut().zip(g.votes) {
+            *v += o;
+        }
+        k.observations += g.observations;
+        if g.first_seen.frame_id < k.first_seen.frame_id {
+            k.first_seen = g.first_seen;
+        }
+        if g.last_seen.frame_id > k.last_seen.frame_id {
+            k.last_seen = g.last_seen;
+        }
+        k.last_frame = k.last_frame.max(g.last_frame);
+        k.confirmed |= g.confirmed;
+        k.view_span_m = k
+            .view_span_m
+            .max(g.view_span_m + k.first_camera.distance(g.first_camera));
+        Self::refit(k);
+        for (cell, hits) in g.extent.cells() {
+            let x = g.extent.cell_centre(cell);
+            let c = k.extent.cell_of(x);
+            if k.extent.len() >= max_cells && k.extent.hits(c) == 0 {
+                continue;
+            }
+            if k.extent.add(c, hits) {
+                let v = k.extent.cell_centre(c) / voxel_m;
+                let voxel = (v.x.floor() as i32, v.y.floor() as i32, v.z.floor() as i32);
+                Self::index_cell(&mut self.index, &mut k.voxels, keep, voxel);
+            }
+        }
+        g.confirmed
+    }
+
+    fn expire(&mut self, events: &mut Vec<MapEvent>) {
+        let ttl = self.config.tentative_ttl_frames;
+        while let Some(&(checked, id)) = self.expiry.front() {
+            if checked + ttl > self.frames {
+                break;
+            }
+            self.expiry.pop_front();
+            let Some(p) = self.planes.get(&id) else {
+                continue; // merged away
+            };
+            if p.confirmed {
+                continue;
+            }
+            if p.last_frame + ttl > self.frames {
+                // Seen since: check again one ttl after its last sighting.
+                self.expiry.push_back((p.last_frame, id));
+                continue;
+            }
+            let voxels = p.voxels.clone();
+            self.planes.remove(&id);
+            for v in voxels {
+                if let Some(list) = self.index.get_mut(&v) {
+                    list.retain(|x| *x != id);
+                    if list.is_empty() {
+                        self.index.remove(&v);
+                    }
+                }
+            }
+            events.push(MapEvent::Removed { id });
+        }
+    }
+}
+
+impl GlobalPlane {
+    fn point_3d_of_cell(&self, c: extent::Cell) -> DVec3 {
+        let x = self.extent.cell_centre(c);
+        x - self.plane.normal * self.plane.signed_distance(x)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// An observation of the rectangle `origin + a·u + b·v`, a ∈ [0, w], b ∈ [0, h], on a grid of
+    /// `step` metres, with the plane shifted by `shift` along its normal; seen from `depth` metres.
+    fn rect_obs(
+        frame_id: u64,
+        normal: DVec3,
+        origin: DVec3,
+        size: (f64, f64),
+        shift: f64,
+        depth: f64,
+    ) -> PlaneObservation {
+        let b = PlaneBasis::new(normal, origin);
+        let step = 0.03;
+        let mut points = Vec::new();
+        let (nu, nv) = ((size.0 / step) as usize, (size.1 / step) as usize);
+        for j in 0..=nv {
+            for i in 0..=nu {
+                let p = b.to_3d(DVec2::new(i as f64 * step, j as f64 * step));
+                points.push(p + normal * shift);
+            }
+        }
+        let x0 = points[0];
+        PlaneObservation {
+            frame_id,
+            timestamp_ns: frame_id as i64 * 33_333_333,
+            plane: WorldPlane::new(normal, -normal.dot(x0)).unwrap(),
+            class: PlaneClass::Wall,
+            score: 0.9,
+            colour: [100.0, 120.0, 140.0],
+            weights: vec![1.0; points.len()],
+            points,
+            median_depth_m: depth,
+            camera: DVec3::new(frame_id as f64 * 0.2, 0.0, 1.0),
+        }
+    }
+
+    fn wall(frame_id: u64, x0: f64, width: f64, shift: f64) -> PlaneObservation {
+        // The wall y = 2 facing −y (towards a camera at the origin).
+        rect_obs(
+            frame_id,
+            DVec3::NEG_Y,
+            DVec3::new(x0, 2.0, 0.0),
+            (width, 2.0),
+            shift,
+            2.0,
+        )
+    }
+
+    #[test]
+    fn moments_merge_equals_the_moments_of_all_points() {
+        let pts: Vec<DVec3> = (0..20)
+            .map(|i| DVec3::new(i as f64 * 0.1, (i * i % 7) as f64 * 0.2, 0.01 * i as f64))
+            .collect();
+        let w: Vec<f64> = (0..20).map(|i| 1.0 + (i % 3) as f64).collect();
+        let all = Moments::of(&pts, &w);
+        let mut parts = Moments::of(&pts[..8], &w[..8]);
+        parts.merge(&Moments::of(&pts[8..], &w[8..]));
+        assert!((all.w - parts.w).abs() < 1e-12);
+        assert!((all.mean - parts.mean).length() < 1e-12);
+        for i in 0..3 {
+            for j in 0..3 {
+                assert!((all.scatter[i][j] - parts.scatter[i][j]).abs() < 1e-9);
+            }
+        }
+    }
+
+    #[test]
+    fn repeated_sightings_fuse_into_one_plane_confirmed_on_the_third() {
+        let mut map = PlaneMap::new(FusionConfig::default());
+        let shifts = [0.01, -0.01, 0.005];
+        let mut events = Vec::new();
+        for (f, s) in shifts.iter().enumerate() {
+            events.push(map.integrate(&[wall(f as u64, 0.0, 3.0, *s)]).events);
+        }
+        assert_eq!(map.len(), 1);
+        assert!(events[0].is_empty() && events[1].is_empty());
+        assert_eq!(events[2], vec![MapEvent::Added { id: 1 }]);
+        let p = map.get(1).unwrap();
+        assert!(p.confirmed);
+        assert_eq!(p.observations, 3);
+        assert!(p.plane.normal.dot(DVec3::NEG_Y) > 0.9999);
+        // y = 2 + mean shift along −y: offset −(−2 − 0.005/3·…) within 1 cm of the true wall.
+        assert!((p.plane.signed_distance(DVec3::new(1.0, 2.0, 1.0))).abs() < 0.01);
+        let area = p.shape(map.config()).area_m2();
+        assert!((area - 3.0 * 2.0).abs() < 0.5, "{area}");
+        let events = map.integrate(&[wall(3, 0.5, 1.0, 0.0)]).events;
+        assert_eq!(events, vec![MapEvent::Updated { id: 1 }]);
+    }
+
+    #[test]
+    fn parallel_surfaces_and_opposite_faces_stay_apart() {
+        let mut map = PlaneMap::new(FusionConfig::default());
+        for f in 0..3 {
+            let back_face = rect_obs(f, DVec3::Y, DVec3::new(0.0, 2.0, 0.0), (3.0, 2.0), 0.0, 2.0);
+            map.integrate(&[wall(f, 0.0, 3.0, 0.0), wall(f, 0.0, 3.0, 0.25), back_face]);
+        }
+        assert_eq!(map.len(), 3);
+        assert_eq!(map.confirmed().count(), 3);
+    }
+
+    #[test]
+    fn far_sightings_tolerate_more_offset_than_near_ones() {
+        let far = |f, shift| {
+            let mut o = wall(f, 0.0, 3.0, shift);
+            o.median_depth_m = 6.0;
+            o
+        };
+        let mut map = PlaneMap::new(FusionConfig::default());
+        map.integrate(&[far(0, 0.0)]);
+        map.integrate(&[far(1, 0.12)]);
+        assert_eq!(map.len(), 1, "12 cm at 6 m is within the gate");
+        let mut map = PlaneMap::new(FusionConfig::default());
+        map.integrate(&[wall(0, 0.0, 3.0, 0.0)]);
+        map.integrate(&[wall(1, 0.0, 3.0, 0.12)]);
+        assert_eq!(map.len(), 2, "12 cm at 2 m is not");
+    }
+
+    #[test]
+    fn two_halves_that_meet_merge_into_the_older_plane() {
+        let mut map = PlaneMap::new(FusionConfig::default());
+        for f in 0..3 {
+            map.integrate(&[wall(f, 0.0, 1.5, 0.0)]);
+        }
+        for f in 3..6 {
+            map.integrate(&[wall(f, 4.0, 1.5, 0.0)]);
+        }
+        assert_eq!(map.confirmed().count(), 2);
+        // The middle part overlaps the right half and touches... no: it overlaps both halves.
+        let out = map.integrate(&[wall(6, 1.2, 3.0, 0.0)]);
+        assert!(
+            out.events.contains(&MapEvent::Merged { from: 2, into: 1 }),
+            "{:?}",
+            out.events
+        );
+        assert_eq!(map.len(), 1);
+        let p = map.get(1).unwrap();
+        assert_eq!(p.observations, 7);
+        let area = p.shape(map.config()).area_m2();
+        assert!((area - 5.5 * 2.0).abs() < 0.6, "{area}");
+        // The index no longer knows the merged plane: a sighting of the right half goes to 1.
+        map.integrate(&[wall(7, 4.5, 0.5, 0.0)]);
+        assert_eq!(map.len(), 1);
+    }
+
+    #[test]
+    fn planes_never_confirmed_expire_and_the_index_forgets_them() {
+        let config = FusionConfig {
+            tentative_ttl_frames: 5,
+            ..FusionConfig::default()
+        };
+        let mut map = PlaneMap::new(config);
+        map.integrate(&[wall(0, 0.0, 1.0, 0.0)]);
+        let mut removed = Vec::new();
+        for _ in 1..10 {
+            removed.extend(map.integrate(&[]).events);
+        }
+        assert_eq!(removed, vec![MapEvent::Removed { id: 1 }]);
+        assert!(map.is_empty());
+        assert!(map.index.is_empty());
+    }
+
+    #[test]
+    fn snapshot_has_polygon_mesh_and_voted_class() {
+        let mut map = PlaneMap::new(FusionConfig::default());
+        for f in 0..3 {
+            let mut o = wall(f, 0.0, 2.0, 0.0);
+            if f == 2 {
+                o.class = PlaneClass::Door;
+            }
+            map.integrate(&[o]);
+        }
+        let s = map.get(1).unwrap().snapshot(map.config());
+        assert_eq!(s.class, PlaneClass::Wall);
+        assert_eq!(s.polygons.len(), 1);
+        assert_eq!(s.polygons[0].outer.len(), 4);
+        for v in &s.polygons[0].outer {
+            assert!((v[1] - 2.0).abs() < 1e-6, "vertex on the plane: {v:?}");
+        }
+        assert!(!s.mesh.triangles.is_empty());
+        // Triangles face the normal's side (−y).
+        let [a, b, c] =
+            s.mesh.triangles[0].map(|i| glam::Vec3::from_array(s.mesh.vertices[i as usize]));
+        assert!((b - a).cross(c - a).dot(glam::Vec3::NEG_Y) > 0.0);
+    }
+}

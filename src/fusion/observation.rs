@@ -1,0 +1,142 @@
+//! One frame's reconstructed planes as world-frame observations for the map: the plane oriented
+//! towards the camera, and the 3D points where its mask's pixels meet it (the evidence of extent).
+
+use crate::classes::PlaneClass;
+use crate::frame::PosedFrame;
+use crate::geometry::WorldPlane;
+use crate::geometry::plane::depth_from_plane_ray;
+use crate::raster::DepthMap;
+use crate::reconstruct::Reconstruction;
+use glam::DVec3;
+use serde::{Deserialize, Serialize};
+
+/// What turns a reconstructed plane into an observation.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct ObserveConfig {
+    /// Mask pixels farther than this are not used (stereo depth error grows with depth²), m.
+    pub max_depth_m: f64,
+    /// Mask pixels whose ray meets the plane at less than this angle are not used (at grazing
+    /// incidence a small normal error moves the point far), degrees.
+    pub min_incidence_deg: f64,
+    /// Observations with fewer usable points are dropped.
+    pub min_points: usize,
+    /// A mask pixel is used only where the plane's depth agrees with the pixel-planar MVS depth
+    /// within this relative difference: the extent grows only where the frame's own depth supports
+    /// the plane.
+    pub support_rel: f64,
+}
+
+impl Default for ObserveConfig {
+    fn default() -> Self {
+        Self {
+            max_depth_m: 8.0,
+            min_incidence_deg: 12.0,
+            min_points: 20,
+            support_rel: 0.1,
+        }
+    }
+}
+
+/// A plane seen in one frame, in world coordinates.
+#[derive(Debug, Clone)]
+pub struct PlaneObservation {
+    /// Frame id.
+    pub frame_id: u64,
+    /// Frame capture time, ns.
+    pub timestamp_ns: i64,
+    /// The plane, normal towards the camera.
+    pub plane: WorldPlane,
+    /// Semantic class from reconstruction.
+    pub class: PlaneClass,
+    /// Reconstruction score.
+    pub score: f32,
+    /// Mean colour of its pixels (0–255).
+    pub colour: [f32; 3],
+    /// World points on the plane, one per usable mask pixel (detector grid).
+    pub points: Vec<DVec3>,
+    /// Per-point weight: score / depth² (depth error of stereo grows with depth²).
+    pub weights: Vec<f64>,
+    /// Median depth of its points, m (gates scale with it: far planes tolerate more).
+    pub median_depth_m: f64,
+    /// Camera centre of the frame, world.
+    pub camera: DVec3,
+}
+
+/// The observations of one frame's reconstruction; `pixel_depth` is the frame's pixel-planar MVS
+/// depth (full resolution), which must support each point.
+pub fn observe(
+    frame: &PosedFrame,
+    rec: &Reconstruction,
+    pixel_depth: &DepthMap,
+    config: &ObserveConfig,
+) -> Vec<PlaneObservation> {
+    let k = frame.intrinsics.downscaled(rec.scale.max(1));
+    let pose = &frame.world_from_cam;
+    let camera = pose.translation;
+    let min_sin = config.min_incidence_deg.to_radians().sin();
+    let (iw, ih) = frame.size();
+    let mut out = Vec::new();
+    for p in &rec.planes {
+        let Some(world) = p.world else { continue };
+        let Some((n_cam, _)) = p.plane.normal_offset() else {
+            continue;
+        };
+        let (gw, gh) = p.mask.size();
+        let mut points = Vec::new();
+        let mut weights = Vec::new();
+        let mut depths = Vec::new();
+        let mut colour = DVec3::ZERO;
+        for y in 0..gh {
+            for x in 0..gw {
+                if !*p.mask.get(x, y) {
+                    continue;
+                }
+                let ray = k.ray(f64::from(x), f64::from(y));
+                let Some(d) = depth_from_plane_ray(p.plane.p, ray) else {
+                    continue;
+                };
+                if d > config.max_depth_m || n_cam.dot(ray).abs() / ray.length() < min_sin {
+                    continue;
+                }
+                let (px, py) = (
+                    (x * rec.scale).min(iw.saturating_sub(1)),
+                    (y * rec.scale).min(ih.saturating_sub(1)),
+                );
+                let measured = pixel_depth.get(
+                    px.min(pixel_depth.width().saturating_sub(1)),
+                    py.min(pixel_depth.height().saturating_sub(1)),
+                );
+                if (f64::from(*measured) - d).abs() > config.support_rel * d {
+                    continue;
+                }
+                points.push(pose.transform_point(ray * d));
+                weights.push(f64::from(p.score) / (d * d).max(0.25));
+                depths.push(d);
+                let c = frame.rgb.get_pixel(px, py);
+                colour += DVec3::new(f64::from(c[0]), f64::from(c[1]), f64::from(c[2]));
+            }
+        }
+        if points.len() < config.min_points.max(3) {
+            continue;
+        }
+        let mid = depths.len() / 2;
+        let median_depth_m = *depths.select_nth_unstable_by(mid, f64::total_cmp).1;
+        // Orient the normal towards the camera: both faces of a thin object stay distinct planes.
+        let towards_camera = camera - points[0];
+        colour /= points.len() as f64;
+        out.push(PlaneObservation {
+            frame_id: frame.id,
+            timestamp_ns: frame.timestamp_ns,
+            plane: world.oriented_like(towards_camera),
+            class: p.class,
+            score: p.score,
+            colour: colour.as_vec3().to_array(),
+            points,
+            weights,
+            median_depth_m,
+            camera,
+        });
+    }
+    out
+}
