@@ -44,6 +44,11 @@ pub struct ReconstructConfig {
     /// Mask NMS: drop a mask whose overlap with a higher-scored kept mask, normalised by the kept
     /// mask's area, reaches this (reference §5.4: 0.3).
     pub mask_nms: f32,
+    /// With a known `world_up`, pooled normals within this many degrees of vertical or horizontal
+    /// are snapped to it (indoor surfaces are mostly level or upright, and the per-pixel normals of
+    /// small regions are noisy), unless the pixels fit the snapped plane clearly worse. 0 turns
+    /// it off. By default 20.
+    pub gravity_snap_deg: f32,
 }
 
 impl Default for ReconstructConfig {
@@ -56,6 +61,7 @@ impl Default for ReconstructConfig {
             merge_colour: 60.0,
             min_area: 0.004,
             mask_nms: 0.3,
+            gravity_snap_deg: 20.0,
         }
     }
 }
@@ -129,6 +135,32 @@ impl Candidate {
             }
         }
         mean
+    }
+
+    /// The pooled plane with its normal snapped to gravity: to ±up when within `snap` of it
+    /// (horizontal surfaces), or into the horizontal plane when within `snap` of it (vertical
+    /// surfaces), the scale refitted by least squares; other planes are returned as they are.
+    fn q_snapped(&self, up: DVec3, snap: f64) -> DVec3 {
+        let q = self.q();
+        let Some(n) = q.try_normalize() else { return q };
+        let c = n.dot(up);
+        let target = if c.abs() > snap.cos() {
+            up * c.signum()
+        } else if c.abs() < snap.sin() {
+            match (n - up * c).try_normalize() {
+                Some(t) => t,
+                None => return q,
+            }
+        } else {
+            return q;
+        };
+        // q = λ·target minimising Σ σ (qᵀr − s)²: λ = targetᵀ atb / targetᵀ ata target.
+        let lambda = target.dot(self.atb) / target.dot(self.ata * target);
+        if lambda.is_finite() && lambda > 0.0 {
+            target * lambda
+        } else {
+            q
+        }
     }
 
     fn absorb(&mut self, other: Candidate) {
@@ -332,7 +364,22 @@ pub fn reconstruct(
         if union_find_root(&mut parent, i) != i || c.members.is_empty() || c.s <= 0.0 {
             continue;
         }
-        let q = c.q();
+        let q = match up_cam {
+            Some(up) if config.gravity_snap_deg > 0.0 => {
+                let snapped = c.q_snapped(up, f64::from(config.gravity_snap_deg).to_radians());
+                // Keep the snapped plane only where the pixels agree with it about as well.
+                let (rs, ru) = (
+                    residual_of(snapped, &c.members),
+                    residual_of(c.q(), &c.members),
+                );
+                if rs <= (ru * 1.25).max(ru + 0.005) {
+                    snapped
+                } else {
+                    c.q()
+                }
+            }
+            _ => c.q(),
+        };
         let mut mask = Raster::filled(gw, gh, false);
         let mut residuals = Vec::new();
         let mut bbox = [u32::MAX, u32::MAX, 0, 0];
