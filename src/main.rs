@@ -59,7 +59,8 @@ enum Command {
     Eval {
         #[command(flatten)]
         source: SourceArgs,
-        /// Stage to evaluate: `mvs` (pixel-planar depth) or `final` (with detection and reconstruction).
+        /// Stage to evaluate: `mvs` (pixel-planar depth), `final` (with detection and reconstruction) or
+        /// `map` (also the fused global plane map against the scene's world planes).
         #[arg(long, default_value = "final")]
         stage: planemvs::eval::runner::Stage,
         /// Evaluate at most this many target frames (spread over the sequence).
@@ -232,6 +233,10 @@ struct PipeArgs {
     /// Print the run statistics as one JSON object.
     #[arg(long)]
     json: bool,
+    /// Write the global plane map at the end of the run (and on Ctrl-C): `map.json` (equations,
+    /// polygons, classes, counts) or `map.ply` (triangulated planes). Repeatable.
+    #[arg(long)]
+    export: Vec<PathBuf>,
 }
 
 impl PipeArgs {
@@ -277,6 +282,29 @@ fn sinks(rerun: &RerunArgs, pipe: &PipeArgs) -> Result<Vec<Box<dyn Sink>>> {
     Ok(sinks)
 }
 
+/// Writes the map to every `--export` path; returns how many failed (each reported on stderr).
+fn export_map(map: &planemvs::fusion::PlaneMap, pipe: &PipeArgs) -> usize {
+    let mut failed = 0;
+    for path in &pipe.export {
+        match planemvs::export::write(path, map) {
+            Ok(()) => {
+                if !pipe.json {
+                    eprintln!(
+                        "exported {} planes to {}",
+                        map.confirmed().count(),
+                        path.display()
+                    );
+                }
+            }
+            Err(e) => {
+                eprintln!("export: {e}");
+                failed += 1;
+            }
+        }
+    }
+    failed
+}
+
 /// Set by Ctrl-C / SIGTERM: sources stop, the pipeline drains and sinks flush.
 static STOP: AtomicBool = AtomicBool::new(false);
 
@@ -307,11 +335,7 @@ fn print_stats(stats: &RunStats, extra: serde_json::Value, json: bool) -> Result
         println!("{v}");
         return Ok(());
     }
-    println!(
-        "stages           {} (not available yet: {})",
-        stats.stages.join(" → "),
-        stats.stages_not_run.join(", ")
-    );
+    println!("stages           {}", stats.stages.join(" → "));
     println!(
         "frames           {} in, {} processed, {} skipped (real-time policy), {} without a source, {} failed",
         stats.frames_in,
@@ -323,6 +347,11 @@ fn print_stats(stats: &RunStats, extra: serde_json::Value, json: bool) -> Result
     println!(
         "throughput       {:.1} processed frames/s over {:.1} s",
         stats.fps, stats.wall_s
+    );
+    let m = &stats.map;
+    println!(
+        "plane map        {} confirmed, {} tentative ({} observations; {} added, {} merged, {} removed)",
+        m.confirmed, m.tentative, m.observations, m.added, m.merged, m.removed
     );
     for (stage, p) in &stats.latency_ms {
         println!(
@@ -467,6 +496,23 @@ fn run(cli: Cli) -> Result<ExitCode> {
                 if let Some(t) = report.detect_reconstruct_ms {
                     println!("detect+recon     {t:.1} ms per frame");
                 }
+                if let Some(m) = &report.map {
+                    println!(
+                        "map              precision {:.3}  recall {:.3} ({}/{} GT planes)  {} fused planes",
+                        m.precision, m.recall, m.gt_matched, m.gt_planes, m.fused_planes
+                    );
+                    println!(
+                        "map geometry     normal {:.2}°  offset {:.3} m  polygon IoU {:.3} (observed part {:.3})",
+                        m.normal_err_deg, m.offset_err_m, m.polygon_iou, m.polygon_iou_observed
+                    );
+                    println!(
+                        "map surface      chamfer {:.3} m (accuracy {:.3}, completeness {:.3})  F-score@5cm {:.3}",
+                        m.chamfer_m, m.accuracy_m, m.completeness_m, m.fscore
+                    );
+                }
+                if let Some(t) = report.fuse_ms {
+                    println!("fusion           {t:.2} ms per frame");
+                }
                 let t = &report.mvs_timings_ms;
                 println!(
                     "time per frame   {:.1} ms (features {:.1}, cost volume {:.1}, aggregation {:.1}, refinement {:.1}, upsampling {:.1})",
@@ -501,7 +547,8 @@ fn run(cli: Cli) -> Result<ExitCode> {
                 bar.set_position(k)
             })?;
             bar.finish_and_clear();
-            let stats = pipeline.finish()?;
+            let (stats, map) = pipeline.finish_with_map()?;
+            let export_errors = export_map(&map, &pipe);
             print_stats(
                 &stats,
                 serde_json::json!({"read_errors": playback.read_errors, "interrupted": playback.interrupted}),
@@ -512,11 +559,13 @@ fn run(cli: Cli) -> Result<ExitCode> {
             {
                 println!("rerun            {}", p.display());
             }
-            Ok(if playback.read_errors > 0 || stats.frames_failed > 0 {
-                ExitCode::from(2)
-            } else {
-                ExitCode::SUCCESS
-            })
+            Ok(
+                if playback.read_errors > 0 || stats.frames_failed > 0 || export_errors > 0 {
+                    ExitCode::from(2)
+                } else {
+                    ExitCode::SUCCESS
+                },
+            )
         }
         Command::Publish {
             path,
@@ -577,10 +626,15 @@ fn run(cli: Cli) -> Result<ExitCode> {
                 bar.set_position(s.received)
             });
             bar.finish_and_clear();
-            let stats = pipeline.finish()?;
+            let (stats, map) = pipeline.finish_with_map()?;
+            let export_errors = export_map(&map, &pipe);
             let shm = shm?;
             print_stats(&stats, serde_json::to_value(&shm)?, pipe.json)?;
-            Ok(ExitCode::SUCCESS)
+            Ok(if export_errors > 0 {
+                ExitCode::from(2)
+            } else {
+                ExitCode::SUCCESS
+            })
         }
         Command::Bench {
             path,

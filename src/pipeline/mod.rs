@@ -1,13 +1,15 @@
 //! The streaming pipeline: one thread per stage, bounded crossbeam channels between them.
 //!
 //! ```text
-//! push() ──► select ──► plane MVS ──► sinks (Rerun, results, stats)
-//!            (keyframe   (matcher,
-//!             buffer)     rayon inside)
+//! push() ──► select ──► plane MVS ────────┬──► reconstruct ──► fuse ──► sinks
+//!            (keyframe   (matcher, rayon)  │    (soft pooling,   (global   (Rerun, results,
+//!             buffer)         │            │     stitched depth)  map)      export, stats)
+//!                             └──► detect ─┘
 //! ```
-//! Plane detection and reconstruction are not wired into the stream yet and fusion has not landed;
-//! the pipeline reports the stages it runs in [`RunStats::stages`] and the others in
-//! [`RunStats::stages_not_run`].
+//! The MVS thread hands each frame it takes to the detection thread before it starts matching, so
+//! detection and plane MVS of one frame run at the same time; reconstruction joins the two (both
+//! arrive in frame order, one of each per frame). Frames without a source view go straight to the
+//! sinks.
 //!
 //! # Real-time policy
 //! In [`Mode::Realtime`] the expensive stage (plane MVS) drains its input and keeps the newest job
@@ -23,8 +25,11 @@ pub mod ingest;
 pub mod sinks;
 pub mod stats;
 
+use crate::detect::{Detections, Detector, RegionConfig, RegionDetector};
 use crate::frame::PosedFrame;
+use crate::fusion::{FusionConfig, MapEvent, ObserveConfig, PlaneMap, PlaneSnapshot};
 use crate::mvs::{Matcher, MvsConfig, MvsOutput, SweepMatcher};
+use crate::reconstruct::{ReconstructConfig, Reconstruction, reconstruct};
 use crate::select::{KeyframeBuffer, SelectConfig};
 use crossbeam_channel::{Sender, TrySendError, bounded};
 use serde::Serialize;
@@ -54,6 +59,14 @@ pub struct PipelineConfig {
     pub select: SelectConfig,
     /// Plane MVS.
     pub mvs: MvsConfig,
+    /// Plane detection.
+    pub detect: RegionConfig,
+    /// Reconstruction.
+    pub reconstruct: ReconstructConfig,
+    /// Observations for the map.
+    pub observe: ObserveConfig,
+    /// The global plane map.
+    pub fusion: FusionConfig,
     /// Capacity of each inter-stage channel.
     pub queue: usize,
 }
@@ -65,6 +78,10 @@ impl PipelineConfig {
             mode: Mode::Realtime,
             select: SelectConfig::default(),
             mvs: MvsConfig::default(),
+            detect: RegionConfig::default(),
+            reconstruct: ReconstructConfig::default(),
+            observe: ObserveConfig::default(),
+            fusion: FusionConfig::default(),
             queue: 4,
         }
     }
@@ -115,6 +132,12 @@ pub struct FrameTrace {
     pub mvs_start: Option<Instant>,
     /// MVS done.
     pub mvs_end: Option<Instant>,
+    /// Detection started and ended (on its own thread, concurrently with MVS).
+    pub detect: Option<(Instant, Instant)>,
+    /// Reconstruction done.
+    pub reconstruct_end: Option<Instant>,
+    /// Fusion into the map done.
+    pub fuse_end: Option<Instant>,
     /// Shared-memory hand-off, µs (send → receive), when the frame came over iceoryx2.
     pub transport_us: Option<f64>,
 }
@@ -130,8 +153,47 @@ pub struct FrameResult {
     pub mvs: Option<MvsOutput>,
     /// Why MVS did not run or failed, if it did not.
     pub mvs_error: Option<String>,
+    /// Plane instance candidates of the detector.
+    pub detections: Option<Detections>,
+    /// Planes, stitched depth (when MVS and detection both ran).
+    pub reconstruction: Option<Reconstruction>,
+    /// What this frame changed in the global map.
+    pub map: Option<MapUpdate>,
     /// Stage timestamps.
     pub trace: FrameTrace,
+}
+
+/// What one frame changed in the global plane map.
+#[derive(Debug, Clone, Default)]
+pub struct MapUpdate {
+    /// Events, in order.
+    pub events: Vec<MapEvent>,
+    /// Fresh snapshots of the confirmed planes this frame added or updated (polygon and mesh
+    /// included), by id.
+    pub planes: Vec<PlaneSnapshot>,
+    /// Observations this frame contributed.
+    pub observations: usize,
+    /// Confirmed planes in the map after this frame.
+    pub confirmed: usize,
+    /// Tentative planes after this frame.
+    pub tentative: usize,
+}
+
+/// Map statistics of a run.
+#[derive(Debug, Clone, Copy, Default, Serialize)]
+pub struct MapStats {
+    /// Confirmed planes at the end.
+    pub confirmed: usize,
+    /// Tentative planes at the end.
+    pub tentative: usize,
+    /// `Added` events.
+    pub added: u64,
+    /// `Merged` events.
+    pub merged: u64,
+    /// `Removed` events.
+    pub removed: u64,
+    /// Observations fused.
+    pub observations: u64,
 }
 
 /// Where results go (Rerun, shared memory, files, tests). Runs on the sink thread.
@@ -160,10 +222,6 @@ struct Counters {
 pub struct RunStats {
     /// Stages that ran.
     pub stages: Vec<&'static str>,
-    /// Stages of the design this pipeline does not run yet (detection and reconstruction exist as
-    /// library stages and in `eval --stage final`, but are not wired into the stream; fusion has not
-    /// landed).
-    pub stages_not_run: Vec<&'static str>,
     /// Frames pushed in.
     pub frames_in: u64,
     /// Frames that went through plane MVS.
@@ -176,6 +234,8 @@ pub struct RunStats {
     pub frames_failed: u64,
     /// Sink errors.
     pub sink_errors: u64,
+    /// The global map.
+    pub map: MapStats,
     /// Processed frames per second of wall time.
     pub fps: f64,
     /// Latency percentiles per stage, ms (`end_to_end` = ingest → sinks done).
@@ -198,12 +258,25 @@ struct Job {
     trace: FrameTrace,
 }
 
+struct Reconstructed {
+    frame: Arc<PosedFrame>,
+    sources: Vec<Arc<PosedFrame>>,
+    mvs: Option<MvsOutput>,
+    mvs_error: Option<String>,
+    /// The frame was handed to the detection thread (one detection result will follow).
+    detecting: bool,
+    detections: Option<Detections>,
+    reconstruction: Option<Reconstruction>,
+    trace: FrameTrace,
+}
+
 /// A running pipeline. Dropping it without [`Pipeline::finish`] still shuts it down (joins).
 #[must_use = "the pipeline runs until finish() (or drop) drains and joins it"]
 pub struct Pipeline {
     input: Option<Sender<Input>>,
     handles: Vec<(&'static str, JoinHandle<()>)>,
     counters: Arc<Counters>,
+    map: Arc<std::sync::Mutex<Option<(PlaneMap, MapStats)>>>,
     latency: Arc<std::sync::Mutex<LatencyLog>>,
     started: Instant,
     mode: Mode,
@@ -250,6 +323,9 @@ impl Pipeline {
                     selected: Instant::now(),
                     mvs_start: None,
                     mvs_end: None,
+                    detect: None,
+                    reconstruct_end: None,
+                    fuse_end: None,
                     transport_us: input.transport_us,
                 };
                 if sources.is_empty() {
@@ -259,6 +335,9 @@ impl Pipeline {
                         sources,
                         mvs: None,
                         mvs_error: Some("no source view under the baseline rule".into()),
+                        detections: None,
+                        reconstruction: None,
+                        map: None,
                         trace,
                     };
                     if results_for_select.send(result).is_err() {
@@ -290,8 +369,10 @@ impl Pipeline {
             }
         })?);
 
-        // --- plane MVS ---
+        // --- plane MVS (and the hand-off to detection) ---
         let c = Arc::clone(&counters);
+        let (detect_tx, detect_rx) = bounded::<Arc<PosedFrame>>(q);
+        let (mvs_tx, mvs_rx) = bounded::<Reconstructed>(q);
         handles.push(spawn("mvs", move || {
             while let Ok(mut job) = job_rx.recv() {
                 if mode == Mode::Realtime {
@@ -301,6 +382,8 @@ impl Pipeline {
                         job = newer;
                     }
                 }
+                // Detection of this frame starts now, on its own thread.
+                let detecting = detect_tx.send(Arc::clone(&job.frame)).is_ok();
                 let mut trace = job.trace;
                 trace.mvs_start = Some(Instant::now());
                 let refs: Vec<&PosedFrame> = job.sources.iter().map(|s| s.as_ref()).collect();
@@ -315,16 +398,129 @@ impl Pipeline {
                     }
                 };
                 trace.mvs_end = Some(Instant::now());
-                let result = FrameResult {
+                let out = Reconstructed {
                     frame: job.frame,
                     sources: job.sources,
                     mvs,
                     mvs_error,
+                    detecting,
+                    detections: None,
+                    reconstruction: None,
+                    trace,
+                };
+                if mvs_tx.send(out).is_err() {
+                    break;
+                }
+            }
+        })?);
+
+        // --- plane detection ---
+        let (detected_tx, detected_rx) = bounded::<(Detections, Instant, Instant)>(q);
+        let detector = RegionDetector {
+            config: config.detect,
+        };
+        handles.push(spawn("detect", move || {
+            for frame in detect_rx {
+                let t0 = Instant::now();
+                let det = detector.detect(&frame);
+                if detected_tx.send((det, t0, Instant::now())).is_err() {
+                    break;
+                }
+            }
+        })?);
+
+        // --- reconstruction: joins MVS and detection of the same frame ---
+        let (recon_tx, recon_rx) = bounded::<Reconstructed>(q);
+        let recon_config = config.reconstruct;
+        handles.push(spawn("reconstruct", move || {
+            for mut item in mvs_rx {
+                // One detection per frame handed to the detector, in the same order.
+                let det = if item.detecting {
+                    match detected_rx.recv() {
+                        Ok((det, t0, t1)) if det.frame_id == item.frame.id => {
+                            item.trace.detect = Some((t0, t1));
+                            Some(det)
+                        }
+                        Ok((det, _, _)) => {
+                            eprintln!(
+                                "reconstruct: detection for frame {} arrived for frame {}",
+                                det.frame_id, item.frame.id
+                            );
+                            None
+                        }
+                        Err(_) => None,
+                    }
+                } else {
+                    None
+                };
+                if let (Some(mvs), Some(det)) = (&item.mvs, &det) {
+                    item.reconstruction = Some(reconstruct(&item.frame, det, mvs, &recon_config));
+                    item.trace.reconstruct_end = Some(Instant::now());
+                }
+                item.detections = det;
+                if recon_tx.send(item).is_err() {
+                    break;
+                }
+            }
+        })?);
+
+        // --- fusion into the global map ---
+        let map_slot = Arc::new(std::sync::Mutex::new(None));
+        let map_out = Arc::clone(&map_slot);
+        let (observe_config, fusion_config) = (config.observe, config.fusion);
+        handles.push(spawn("fuse", move || {
+            let mut map = PlaneMap::new(fusion_config);
+            let mut stats = MapStats::default();
+            for item in recon_rx {
+                let mut trace = item.trace;
+                let inputs = item.reconstruction.as_ref().zip(item.mvs.as_ref());
+                let update = inputs.map(|(rec, mvs)| {
+                    let obs = crate::fusion::observe(&item.frame, rec, &mvs.depth, &observe_config);
+                    let outcome = map.integrate(&obs);
+                    stats.observations += obs.len() as u64;
+                    for e in &outcome.events {
+                        match e {
+                            MapEvent::Added { .. } => stats.added += 1,
+                            MapEvent::Merged { .. } => stats.merged += 1,
+                            MapEvent::Removed { .. } => stats.removed += 1,
+                            MapEvent::Updated { .. } => {}
+                        }
+                    }
+                    let planes = outcome
+                        .touched
+                        .iter()
+                        .filter_map(|id| map.get(*id))
+                        .filter(|p| p.confirmed)
+                        .map(|p| p.snapshot(map.config()))
+                        .collect();
+                    let confirmed = map.confirmed().count();
+                    trace.fuse_end = Some(Instant::now());
+                    MapUpdate {
+                        events: outcome.events,
+                        planes,
+                        observations: obs.len(),
+                        confirmed,
+                        tentative: map.len() - confirmed,
+                    }
+                });
+                let result = FrameResult {
+                    frame: item.frame,
+                    sources: item.sources,
+                    mvs: item.mvs,
+                    mvs_error: item.mvs_error,
+                    detections: item.detections,
+                    reconstruction: item.reconstruction,
+                    map: update,
                     trace,
                 };
                 if result_tx.send(result).is_err() {
                     break;
                 }
+            }
+            stats.confirmed = map.confirmed().count();
+            stats.tentative = map.len() - stats.confirmed;
+            if let Ok(mut slot) = map_out.lock() {
+                *slot = Some((map, stats));
             }
         })?);
 
@@ -347,7 +543,18 @@ impl Pipeline {
                         log.record("select", ms(t.ingest, t.selected));
                         log.record("mvs_queue", ms(t.selected, a));
                         log.record("mvs", ms(a, b));
-                        log.record("sinks", ms(b, done));
+                        if let Some((d0, d1)) = t.detect {
+                            log.record("detect", ms(d0, d1));
+                            if let Some(r) = t.reconstruct_end {
+                                // Reconstruction starts when both MVS and detection are done.
+                                log.record("reconstruct", ms(b.max(d1), r));
+                                if let Some(f) = t.fuse_end {
+                                    log.record("fuse", ms(r, f));
+                                }
+                            }
+                        }
+                        let last = t.fuse_end.or(t.reconstruct_end).unwrap_or(b);
+                        log.record("sinks", ms(last, done));
                         log.record("end_to_end", ms(t.ingest, done));
                         if let Some(us) = t.transport_us {
                             log.record("transport_us", us);
@@ -367,6 +574,7 @@ impl Pipeline {
             input: Some(input_tx),
             handles,
             counters,
+            map: map_slot,
             latency,
             started: Instant::now(),
             mode: config.mode,
@@ -408,7 +616,12 @@ impl Pipeline {
     }
 
     /// Stops accepting frames, drains every stage, flushes the sinks and returns the statistics.
-    pub fn finish(mut self) -> Result<RunStats, PipelineError> {
+    pub fn finish(self) -> Result<RunStats, PipelineError> {
+        self.finish_with_map().map(|(stats, _)| stats)
+    }
+
+    /// As [`Pipeline::finish`], and hands over the final global plane map.
+    pub fn finish_with_map(mut self) -> Result<(RunStats, PlaneMap), PipelineError> {
         self.input = None;
         let mut panicked = None;
         for (stage, h) in self.handles.drain(..) {
@@ -425,15 +638,29 @@ impl Pipeline {
         let mut latency_ms = log.summary();
         let transport_us = latency_ms.remove("transport_us");
         let processed = c.processed.load(Ordering::Relaxed);
-        Ok(RunStats {
-            stages: vec!["ingest", "select", "mvs", "sinks"],
-            stages_not_run: vec!["detect", "reconstruct", "fuse"],
+        let (map, map_stats) = self
+            .map
+            .lock()
+            .ok()
+            .and_then(|mut slot| slot.take())
+            .ok_or(PipelineError::StagePanicked { stage: "fuse" })?;
+        let stats = RunStats {
+            stages: vec![
+                "ingest",
+                "select",
+                "mvs",
+                "detect",
+                "reconstruct",
+                "fuse",
+                "sinks",
+            ],
             frames_in: c.frames_in.load(Ordering::Relaxed),
             frames_processed: processed,
             frames_skipped: c.skipped.load(Ordering::Relaxed),
             frames_no_source: c.no_source.load(Ordering::Relaxed),
             frames_failed: c.mvs_failed.load(Ordering::Relaxed),
             sink_errors: c.sink_errors.load(Ordering::Relaxed),
+            map: map_stats,
             fps: if wall_s > 0.0 {
                 processed as f64 / wall_s
             } else {
@@ -442,7 +669,8 @@ impl Pipeline {
             latency_ms,
             transport_us,
             wall_s,
-        })
+        };
+        Ok((stats, map))
     }
 }
 
