@@ -9,6 +9,7 @@
 
 mod depth;
 pub mod dump;
+pub mod map;
 pub mod planes;
 pub mod runner;
 mod segmentation;

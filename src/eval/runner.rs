@@ -20,6 +20,8 @@ pub enum Stage {
     /// MVS, detection and reconstruction: pixel-planar and stitched depth, and where the sequence
     /// has plane ground truth, plane AP, semantic mAP and VOI / RI / SC.
     Final,
+    /// Everything of `final`, and the fused global map scored against the world planes.
+    Map,
 }
 
 impl std::str::FromStr for Stage {
@@ -28,7 +30,10 @@ impl std::str::FromStr for Stage {
         match s {
             "mvs" => Ok(Stage::Mvs),
             "final" => Ok(Stage::Final),
-            other => Err(format!("unknown stage `{other}` (available: mvs, final)")),
+            "map" => Ok(Stage::Map),
+            other => Err(format!(
+                "unknown stage `{other}` (available: mvs, final, map)"
+            )),
         }
     }
 }
@@ -128,6 +133,12 @@ pub struct EvalReport {
     /// Mean detection + reconstruction time per frame, ms (stage `final`).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub detect_reconstruct_ms: Option<f64>,
+    /// The fused map against the world planes (stage `map`, sequences with world planes).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub map: Option<super::map::MapReport>,
+    /// Mean fusion time per frame (observations + integration), ms (stage `map`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub fuse_ms: Option<f64>,
 }
 
 /// Keeps recently decoded frames: sources are shared between neighbouring targets.
@@ -201,6 +212,12 @@ pub fn evaluate(
         .map(|p| p.iter().map(|g| (g.id, g.class)).collect())
         .unwrap_or_default();
     let mut timing_sum = MvsTimings::default();
+    let with_planes = options.stage != Stage::Mvs;
+    let with_map = options.stage == Stage::Map;
+    let mut map = crate::fusion::PlaneMap::new(crate::fusion::FusionConfig::default());
+    let observe_config = crate::fusion::ObserveConfig::default();
+    let mut map_gt = source.world_planes().map(super::map::MapGroundTruth::new);
+    let mut fuse_ms = 0.0;
     let mut failed = 0;
     let total = targets.len();
     for (done, (ti, si)) in targets.iter().enumerate() {
@@ -220,12 +237,22 @@ pub fn evaluate(
         };
         match run() {
             Ok((target, out)) => {
-                if options.stage == Stage::Final {
+                if with_planes {
                     use crate::detect::Detector;
                     let t0 = std::time::Instant::now();
                     let det = detector.detect(&target);
                     let rec = crate::reconstruct::reconstruct(&target, &det, &out, &recon_config);
                     detect_ms += t0.elapsed().as_secs_f64() * 1e3;
+                    if with_map {
+                        let t1 = std::time::Instant::now();
+                        map.integrate(&crate::fusion::observe(
+                            &target,
+                            &rec,
+                            &out.depth,
+                            &observe_config,
+                        ));
+                        fuse_ms += t1.elapsed().as_secs_f64() * 1e3;
+                    }
                     if let Some(gt_depth) = &target.depth {
                         acc_final.add(depth_metrics(
                             rec.depth.as_slice(),
@@ -234,6 +261,9 @@ pub fn evaluate(
                         ));
                         if let Ok(Some(gt)) = source.ground_truth(*ti) {
                             has_plane_gt = true;
+                            if with_map && let Some(m) = map_gt.as_mut() {
+                                m.observe_frame(&target, &gt.instances, gt_depth);
+                            }
                             let (w, h) = target.size();
                             let masks: Vec<Vec<bool>> = rec
                                 .planes
@@ -301,11 +331,16 @@ pub fn evaluate(
         mvs_timings_ms: timing_sum.mean_of(acc.images()),
         no_source,
         failed,
-        depth_final: (options.stage == Stage::Final).then(|| acc_final.mean().into()),
+        depth_final: with_planes.then(|| acc_final.mean().into()),
         plane_ap: has_plane_gt.then(|| ap.mean()),
         semantic_map: has_plane_gt.then(|| sem.result().map),
         semantic_per_class: has_plane_gt.then(|| sem.result().per_class),
         seg: has_plane_gt.then(|| seg.mean()),
-        detect_reconstruct_ms: (options.stage == Stage::Final).then(|| detect_ms / n),
+        detect_reconstruct_ms: with_planes.then(|| detect_ms / n),
+        map: map_gt
+            .as_ref()
+            .filter(|_| with_map)
+            .map(|gt| super::map::evaluate_map(gt, &map)),
+        fuse_ms: with_map.then(|| fuse_ms / n),
     })
 }

@@ -1,0 +1,446 @@
+//! Evaluation of the fused plane map against the synthetic scene's world planes (their polygons).
+//!
+//! - **Matching**: a fused (confirmed) plane matches a GT plane when the normals are within 10°, the
+//!   fused plane's cells over the GT polygon lie within 5 cm of the GT plane on average, and the two
+//!   overlap (the intersection is at least 10 % of the smaller area). Each GT plane takes its best
+//!   match by polygon IoU. **Recall** is over the GT planes larger than 0.25 m² seen in at least 10
+//!   evaluated frames; **precision** is the fraction of fused planes that match any GT plane. Normal
+//!   and offset errors are the means over the matched GT planes of recall.
+//! - **Polygon IoU**: on a 2.5 cm grid on the GT plane, between the GT polygon and the fused plane's
+//!   extent; also against the part of the GT polygon that the evaluated frames actually saw
+//!   (`polygon_iou_observed`), since no map can know what no camera saw.
+//! - **Chamfer and F-score (5 cm)**: between points on the fused extents (4 per cell) and points on
+//!   the GT polygons (2.5 cm grid): accuracy is fused → all GT points, completeness is observed GT
+//!   points → fused; chamfer is their mean, F-score the harmonic mean of the two fractions under 5 cm.
+//!   A GT point is observed when some evaluated frame sees it unoccluded (its GT instance label at
+//!   the projected pixel is its plane and the GT depth agrees within 3 %).
+
+use crate::dataset::recording::GtPlane;
+use crate::frame::PosedFrame;
+use crate::fusion::{PlaneBasis, PlaneMap, Shape};
+use crate::raster::Raster;
+use glam::{DVec2, DVec3};
+use serde::Serialize;
+use std::collections::HashMap;
+
+/// Normal-angle gate of a match, degrees.
+pub const MATCH_ANGLE_DEG: f64 = 10.0;
+/// Offset gate of a match, metres.
+pub const MATCH_OFFSET_M: f64 = 0.05;
+/// GT planes in recall: larger than this, m² …
+pub const RECALL_MIN_AREA_M2: f64 = 0.25;
+/// … and seen in at least this many frames.
+pub const RECALL_MIN_FRAMES: usize = 10;
+/// F-score distance threshold, metres.
+pub const FSCORE_M: f64 = 0.05;
+/// GT sampling step, metres.
+const GT_STEP_M: f64 = 0.025;
+/// A GT plane counts as seen in a frame when it covers at least this many pixels.
+const SEEN_MIN_PIXELS: usize = 300;
+/// Distances are capped here (a fused plane with no GT anywhere near is off by "a lot", not ∞).
+const DISTANCE_CAP_M: f64 = 1.0;
+
+/// The `"map"` object of the eval report.
+#[derive(Debug, Clone, Copy, Serialize, PartialEq)]
+pub struct MapReport {
+    /// Matched fused planes / fused planes.
+    pub precision: f64,
+    /// Matched GT planes / GT planes in recall.
+    pub recall: f64,
+    /// Mean normal error of the matched GT planes, degrees.
+    pub normal_err_deg: f64,
+    /// Mean offset error of the matched GT planes, metres.
+    pub offset_err_m: f64,
+    /// Mean polygon IoU of the matched GT planes (whole GT polygon).
+    pub polygon_iou: f64,
+    /// Mean polygon IoU against the observed part of the GT polygon.
+    pub polygon_iou_observed: f64,
+    /// Chamfer distance (mean of accuracy and completeness), metres.
+    pub chamfer_m: f64,
+    /// F-score at 5 cm.
+    pub fscore: f64,
+    /// Mean fused → GT distance, metres.
+    pub accuracy_m: f64,
+    /// Mean observed GT → fused distance, metres.
+    pub completeness_m: f64,
+    /// Confirmed fused planes.
+    pub fused_planes: usize,
+    /// GT planes in recall.
+    pub gt_planes: usize,
+    /// Of those, matched.
+    pub gt_matched: usize,
+}
+
+struct GtSampled {
+    plane: GtPlane,
+    normal: DVec3,
+    basis: PlaneBasis,
+    ring: Vec<DVec2>,
+    area_m2: f64,
+    /// Sample points (2.5 cm grid inside the polygon) and whether a frame saw each.
+    points: Vec<DVec3>,
+    observed: Vec<bool>,
+    frames_seen: usize,
+}
+
+/// Ground truth of the map evaluation, accumulated frame by frame.
+pub struct MapGroundTruth {
+    planes: Vec<GtSampled>,
+    by_id: HashMap<u16, usize>,
+}
+
+impl MapGroundTruth {
+    /// Samples the GT polygons (planes without a polygon are left out).
+    pub fn new(planes: &[GtPlane]) -> Self {
+        let mut out = Vec::new();
+        let mut by_id = HashMap::new();
+        for g in planes {
+            let Some(wp) = g.world_plane() else { continue };
+            if g.polygon.len() < 3 {
+                continue;
+            }
+            let origin = DVec3::from_array(g.polygon[0]);
+            let basis = PlaneBasis::new(wp.normal, origin);
+            let ring: Vec<DVec2> = g
+                .polygon
+                .iter()
+                .map(|v| basis.to_2d(DVec3::from_array(*v)))
+                .collect();
+            let area_m2 = crate::fusion::extent::ring_area(&ring).abs();
+            let (lo, hi) = ring.iter().fold(
+                (DVec2::splat(f64::INFINITY), DVec2::splat(f64::NEG_INFINITY)),
+                |(lo, hi), p| (lo.min(*p), hi.max(*p)),
+            );
+            let mut points = Vec::new();
+            let (nx, ny) = (
+                ((hi.x - lo.x) / GT_STEP_M).ceil() as usize,
+                ((hi.y - lo.y) / GT_STEP_M).ceil() as usize,
+            );
+            for j in 0..ny {
+                for i in 0..nx {
+                    let p =
+                        lo + DVec2::new((i as f64 + 0.5) * GT_STEP_M, (j as f64 + 0.5) * GT_STEP_M);
+                    if crate::fusion::extent::point_in_ring(p, &ring) {
+                        points.push(basis.to_3d(p));
+                    }
+                }
+            }
+            by_id.insert(g.id, out.len());
+            out.push(GtSampled {
+                plane: g.clone(),
+                normal: wp.normal,
+                basis,
+                ring,
+                area_m2,
+                observed: vec![false; points.len()],
+                points,
+                frames_seen: 0,
+            });
+        }
+        Self { planes: out, by_id }
+    }
+
+    /// Marks what one evaluated frame saw: GT planes covering enough pixels count a frame, and GT
+    /// sample points visible unoccluded become observed.
+    pub fn observe_frame(
+        &mut self,
+        frame: &PosedFrame,
+        instances: &Raster<u16>,
+        depth: &Raster<f32>,
+    ) {
+        let mut pixels: HashMap<u16, usize> = HashMap::new();
+        for &l in instances.as_slice() {
+            if l != 0 {
+                *pixels.entry(l).or_default() += 1;
+            }
+        }
+        for (id, n) in &pixels {
+            if *n >= SEEN_MIN_PIXELS
+                && let Some(&i) = self.by_id.get(id)
+            {
+                self.planes[i].frames_seen += 1;
+            }
+        }
+        let cam_from_world = frame.world_from_cam.inverse();
+        let k = frame.intrinsics;
+        let (w, h) = instances.size();
+        for g in &mut self.planes {
+            if !pixels.contains_key(&g.plane.id) {
+                continue;
+            }
+            for (p, seen) in g.points.iter().zip(g.observed.iter_mut()) {
+                if *seen {
+                    continue;
+                }
+                let x = cam_from_world.transform_point(*p);
+                let Some((u, v)) = k.project(x) else { continue };
+                let (u, v) = (u.round(), v.round());
+                if u < 0.0 || v < 0.0 || u >= f64::from(w) || v >= f64::from(h) {
+                    continue;
+                }
+                let (u, v) = (u as u32, v as u32);
+                let d = f64::from(*depth.get(u, v));
+                if *instances.get(u, v) == g.plane.id && (d - x.z).abs() < 0.03 * x.z {
+                    *seen = true;
+                }
+            }
+        }
+    }
+}
+
+/// A uniform hash grid over points for nearest-neighbour distances.
+struct PointGrid {
+    cell: f64,
+    cells: HashMap<(i32, i32, i32), Vec<DVec3>>,
+}
+
+impl PointGrid {
+    fn new(points: impl Iterator<Item = DVec3>, cell: f64) -> Self {
+        let mut cells: HashMap<(i32, i32, i32), Vec<DVec3>> = HashMap::new();
+        for p in points {
+            cells.entry(Self::key(p, cell)).or_default().push(p);
+        }
+        Self { cell, cells }
+    }
+
+    fn key(p: DVec3, cell: f64) -> (i32, i32, i32) {
+        let v = p / cell;
+        (v.x.floor() as i32, v.y.floor() as i32, v.z.floor() as i32)
+    }
+
+    /// Distance to the nearest point, capped at [`DISTANCE_CAP_M`].
+    fn nearest(&self, p: DVec3) -> f64 {
+        let (cx, cy, cz) = Self::key(p, self.cell);
+        let max_r = (DISTANCE_CAP_M / self.cell).ceil() as i32;
+        let mut best = f64::INFINITY;
+        for r in 0..=max_r {
+            // Shell of Chebyshev radius r.
+            for dz in -r..=r {
+                for dy in -r..=r {
+                    for dx in -r..=r {
+                        if dx.abs().max(dy.abs()).max(dz.abs()) != r {
+                            continue;
+                        }
+                        if let Some(list) = self.cells.get(&(cx + dx, cy + dy, cz + dz)) {
+                            for q in list {
+                                best = best.min(p.distance(*q));
+                            }
+                        }
+                    }
+                }
+            }
+            // Every point outside shell r is at least r·cell away.
+            if best <= f64::from(r) * self.cell {
+                break;
+            }
+        }
+        best.min(DISTANCE_CAP_M)
+    }
+}
+
+struct Fused {
+    normal: DVec3,
+    plane: crate::geometry::WorldPlane,
+    shape: Shape,
+    extent_basis: PlaneBasis,
+    cell_m: f64,
+    area_m2: f64,
+    cells: std::collections::HashSet<(i32, i32)>,
+}
+
+impl Fused {
+    fn contains(&self, x: DVec3) -> bool {
+        let p = self.extent_basis.to_2d(x) / self.cell_m;
+        self.cells
+            .contains(&(p.x.floor() as i32, p.y.floor() as i32))
+    }
+}
+
+struct PairScore {
+    angle_deg: f64,
+    offset_m: f64,
+    iou: f64,
+    iou_observed: f64,
+}
+
+fn score_pair(g: &GtSampled, f: &Fused) -> Option<PairScore> {
+    let angle_deg = g
+        .normal
+        .dot(f.normal)
+        .abs()
+        .clamp(0.0, 1.0)
+        .acos()
+        .to_degrees();
+    if angle_deg >= MATCH_ANGLE_DEG {
+        return None;
+    }
+    // Intersection on the GT grid: GT samples inside the fused extent (projected along the GT normal
+    // onto the fused plane).
+    let to_fused = |p: DVec3| -> Option<DVec3> {
+        let denom = f.plane.normal.dot(g.normal);
+        (denom.abs() > 1e-6).then(|| p - g.normal * (f.plane.signed_distance(p) / denom))
+    };
+    let cell_area = GT_STEP_M * GT_STEP_M;
+    let (mut inter, mut inter_obs, mut n_obs) = (0usize, 0usize, 0usize);
+    for (p, seen) in g.points.iter().zip(&g.observed) {
+        n_obs += usize::from(*seen);
+        if let Some(q) = to_fused(*p)
+            && f.contains(q)
+        {
+            inter += 1;
+            inter_obs += usize::from(*seen);
+        }
+    }
+    let inter_m2 = inter as f64 * cell_area;
+    if inter_m2 < 0.1 * g.area_m2.min(f.area_m2) || inter == 0 {
+        return None;
+    }
+    // Offset: mean distance of the fused cells over the GT polygon to the GT plane.
+    let (mut sum, mut n) = (0.0, 0usize);
+    for c in f.shape.occupied() {
+        let x = f.extent_basis.to_3d(DVec2::new(
+            (f64::from(c.0) + 0.5) * f.cell_m,
+            (f64::from(c.1) + 0.5) * f.cell_m,
+        ));
+        let x = x - f.plane.normal * f.plane.signed_distance(x);
+        if crate::fusion::extent::point_in_ring(g.basis.to_2d(x), &g.ring) {
+            sum += (x - g.basis.origin).dot(g.normal).abs();
+            n += 1;
+        }
+    }
+    if n == 0 {
+        return None;
+    }
+    let offset_m = sum / n as f64;
+    if offset_m >= MATCH_OFFSET_M {
+        return None;
+    }
+    let iou = inter_m2 / (g.area_m2 + f.area_m2 - inter_m2).max(1e-12);
+    let obs_m2 = n_obs as f64 * cell_area;
+    let inter_obs_m2 = inter_obs as f64 * cell_area;
+    let iou_observed = inter_obs_m2 / (obs_m2 + f.area_m2 - inter_obs_m2).max(1e-12);
+    Some(PairScore {
+        angle_deg,
+        offset_m,
+        iou,
+        iou_observed,
+    })
+}
+
+/// Scores the confirmed planes of `map` against the ground truth.
+pub fn evaluate_map(gt: &MapGroundTruth, map: &PlaneMap) -> MapReport {
+    let config = map.config();
+    let fused: Vec<Fused> = map
+        .confirmed()
+        .map(|p| {
+            let shape = p.shape(config);
+            Fused {
+                normal: p.plane.normal,
+                plane: p.plane,
+                area_m2: shape.area_m2(),
+                cells: shape.occupied().collect(),
+                extent_basis: *p.extent.basis(),
+                cell_m: p.extent.cell_m(),
+                shape,
+            }
+        })
+        .collect();
+    let mut fused_matched = vec![false; fused.len()];
+    let (mut gt_planes, mut gt_matched) = (0usize, 0usize);
+    let (mut angle, mut offset, mut iou, mut iou_obs) = (0.0, 0.0, 0.0, 0.0);
+    for g in &gt.planes {
+        let in_recall = g.area_m2 > RECALL_MIN_AREA_M2 && g.frames_seen >= RECALL_MIN_FRAMES;
+        gt_planes += usize::from(in_recall);
+        let mut best: Option<PairScore> = None;
+        for (j, f) in fused.iter().enumerate() {
+            if let Some(s) = score_pair(g, f) {
+                fused_matched[j] = true;
+                if best.as_ref().is_none_or(|b| s.iou > b.iou) {
+                    best = Some(s);
+                }
+            }
+        }
+        if let (true, Some(b)) = (in_recall, best) {
+            gt_matched += 1;
+            angle += b.angle_deg;
+            offset += b.offset_m;
+            iou += b.iou;
+            iou_obs += b.iou_observed;
+        }
+    }
+    // Chamfer / F-score.
+    let mut fused_points = Vec::new();
+    for f in &fused {
+        for c in f.shape.occupied() {
+            for (a, b) in [(0.25, 0.25), (0.75, 0.25), (0.25, 0.75), (0.75, 0.75)] {
+                let x = f.extent_basis.to_3d(DVec2::new(
+                    (f64::from(c.0) + a) * f.cell_m,
+                    (f64::from(c.1) + b) * f.cell_m,
+                ));
+                fused_points.push(x - f.plane.normal * f.plane.signed_distance(x));
+            }
+        }
+    }
+    let gt_all = PointGrid::new(
+        gt.planes.iter().flat_map(|g| g.points.iter().copied()),
+        0.05,
+    );
+    let fused_grid = PointGrid::new(fused_points.iter().copied(), 0.05);
+    let acc: Vec<f64> = fused_points.iter().map(|p| gt_all.nearest(*p)).collect();
+    let comp: Vec<f64> = gt
+        .planes
+        .iter()
+        .flat_map(|g| {
+            g.points
+                .iter()
+                .zip(&g.observed)
+                .filter(|(_, s)| **s)
+                .map(|(p, _)| *p)
+        })
+        .map(|p| fused_grid.nearest(p))
+        .collect();
+    let mean = |v: &[f64]| {
+        if v.is_empty() {
+            DISTANCE_CAP_M
+        } else {
+            v.iter().sum::<f64>() / v.len() as f64
+        }
+    };
+    let frac = |v: &[f64]| {
+        if v.is_empty() {
+            0.0
+        } else {
+            v.iter().filter(|d| **d < FSCORE_M).count() as f64 / v.len() as f64
+        }
+    };
+    let (accuracy_m, completeness_m) = (mean(&acc), mean(&comp));
+    let (p, r) = (frac(&acc), frac(&comp));
+    let m = gt_matched.max(1) as f64;
+    MapReport {
+        precision: if fused.is_empty() {
+            0.0
+        } else {
+            fused_matched.iter().filter(|m| **m).count() as f64 / fused.len() as f64
+        },
+        recall: if gt_planes == 0 {
+            0.0
+        } else {
+            gt_matched as f64 / gt_planes as f64
+        },
+        normal_err_deg: angle / m,
+        offset_err_m: offset / m,
+        polygon_iou: iou / m,
+        polygon_iou_observed: iou_obs / m,
+        chamfer_m: (accuracy_m + completeness_m) / 2.0,
+        fscore: if p + r > 0.0 {
+            2.0 * p * r / (p + r)
+        } else {
+            0.0
+        },
+        accuracy_m,
+        completeness_m,
+        fused_planes: fused.len(),
+        gt_planes,
+        gt_matched,
+    }
+}
