@@ -1,13 +1,20 @@
 //! Rerun logging of pipeline results, in the entity layout of `docs/DESIGN.md`:
 //! timelines `frame` (sequence) and `capture_time` (seconds); `world/camera` (Transform3D +
-//! Pinhole), `world/camera/rgb`, `world/camera/depth` (pixel-planar depth), `world/sources/<k>`
-//! (the chosen source views as frustums), `stats/latency/<stage>` (Scalars, ms).
+//! Pinhole), `world/camera/rgb`, `world/camera/depth` (the stitched piece-wise planar depth, or the
+//! pixel-planar depth where reconstruction did not run), `world/camera/planes` (SegmentationImage of
+//! the frame's plane classes, with the class AnnotationContext), `world/sources/<k>` (the chosen
+//! source views as frustums), `world/planes/<id>` (Mesh3D of each confirmed map plane, coloured by
+//! class) with `world/planes/<id>/boundary` (LineStrips3D), cleared when a plane is merged away or
+//! removed; `map/events` (TextLog of the map's events), `stats/latency/<stage>` (Scalars, ms) and
+//! `stats/map/planes` (confirmed planes).
 //! Images are throttled (every `image_every`-th frame) so long sessions fit in the viewer.
 //! The rest of the crate knows nothing of Rerun: this module converts at the edge.
 
 use crate::frame::PosedFrame;
-use crate::pipeline::{FrameResult, Sink};
+use crate::fusion::MapEvent;
+use crate::pipeline::{FrameResult, MapUpdate, Sink};
 use crate::raster::DepthMap;
+use crate::reconstruct::Reconstruction;
 use std::path::{Path, PathBuf};
 
 /// Entity paths.
@@ -20,8 +27,16 @@ pub mod paths {
     pub const DEPTH: &str = "world/camera/depth";
     /// Prefix of the source-view frustums.
     pub const SOURCES: &str = "world/sources";
+    /// Its plane classes (segmentation).
+    pub const PLANES_IMAGE: &str = "world/camera/planes";
+    /// Prefix of the global map planes.
+    pub const MAP_PLANES: &str = "world/planes";
+    /// Map events.
+    pub const MAP_EVENTS: &str = "map/events";
     /// Prefix of the latency plots.
     pub const LATENCY: &str = "stats/latency";
+    /// Confirmed planes in the map.
+    pub const MAP_SIZE: &str = "stats/map/planes";
 }
 
 /// Where the log goes.
@@ -52,11 +67,124 @@ impl RerunSink {
             RerunTarget::File(path) => builder.save(path).map_err(err)?,
             RerunTarget::Connect(url) => builder.connect_grpc_opts(url.clone()).map_err(err)?,
         };
+        // Class ids of the segmentation image are the reference's labels (0 = none).
+        let classes: Vec<(u16, &str, rerun::Rgba32)> = crate::classes::PlaneClass::ALL
+            .iter()
+            .map(|c| {
+                let [r, g, b] = c.colour();
+                (
+                    u16::from(c.id()),
+                    c.name(),
+                    rerun::Rgba32::from_rgb(r, g, b),
+                )
+            })
+            .collect();
+        rec.log_static(paths::PLANES_IMAGE, &rerun::AnnotationContext::new(classes))
+            .map_err(err)?;
         Ok(Self {
             rec,
             image_every: image_every.max(1),
             logged: 0,
         })
+    }
+
+    fn log_plane_classes(&self, frame: &PosedFrame, rec: &Reconstruction) -> Result<(), String> {
+        let (w, h) = frame.size();
+        let mut ids = vec![0u8; w as usize * h as usize];
+        // Lowest score first, so the best plane wins where masks overlap.
+        for plane in rec.planes.iter().rev() {
+            let mask = crate::reconstruct::full_res_mask(&plane.mask, rec.scale, w, h);
+            for (id, m) in ids.iter_mut().zip(mask) {
+                if m {
+                    *id = plane.class.id();
+                }
+            }
+        }
+        let format = rerun::ImageFormat::segmentation([w, h], rerun::ChannelDatatype::U8);
+        self.rec
+            .log(
+                paths::PLANES_IMAGE,
+                &rerun::SegmentationImage::new(ids, format),
+            )
+            .map_err(err)
+    }
+
+    fn log_map(&self, update: &MapUpdate) -> Result<(), String> {
+        for plane in &update.planes {
+            let entity = format!("{}/{}", paths::MAP_PLANES, plane.id);
+            let [r, g, b] = plane.class.colour();
+            let colour = rerun::Color::from_rgb(r, g, b);
+            let mesh = rerun::Mesh3D::new(plane.mesh.vertices.iter().copied())
+                .with_triangle_indices(plane.mesh.triangles.iter().copied())
+                .with_vertex_colors(std::iter::repeat_n(colour, plane.mesh.vertices.len()));
+            self.rec.log(entity.as_str(), &mesh).map_err(err)?;
+            let rings: Vec<Vec<[f32; 3]>> = plane
+                .polygons
+                .iter()
+                .flat_map(|p| std::iter::once(&p.outer).chain(&p.holes))
+                .map(|ring| {
+                    // Closed strips: back to the first vertex.
+                    ring.iter()
+                        .chain(ring.first())
+                        .map(|v| v.map(|c| c as f32))
+                        .collect()
+                })
+                .collect();
+            self.rec
+                .log(
+                    format!("{entity}/boundary"),
+                    &rerun::LineStrips3D::new(rings)
+                        .with_colors([colour])
+                        .with_radii([0.01]),
+                )
+                .map_err(err)?;
+        }
+        for event in &update.events {
+            let (text, gone, level) = match *event {
+                MapEvent::Added { id } => {
+                    let what = update
+                        .planes
+                        .iter()
+                        .find(|p| p.id == id)
+                        .map_or_else(String::new, |p| {
+                            format!(" ({}, {:.2} m²)", p.class.name(), p.area_m2)
+                        });
+                    (format!("added plane {id}{what}"), None, "INFO")
+                }
+                MapEvent::Updated { .. } => continue,
+                MapEvent::Merged { from, into } => (
+                    format!("merged plane {from} into {into}"),
+                    Some(from),
+                    "INFO",
+                ),
+                // Tentative planes were never shown: debug level, so the log can hide them.
+                MapEvent::Removed { id } => (
+                    format!("removed plane {id} (never confirmed)"),
+                    Some(id),
+                    "DEBUG",
+                ),
+            };
+            self.rec
+                .log(
+                    paths::MAP_EVENTS,
+                    &rerun::TextLog::new(text).with_level(level),
+                )
+                .map_err(err)?;
+            if let Some(id) = gone {
+                self.rec
+                    .log(
+                        format!("{}/{id}", paths::MAP_PLANES),
+                        &rerun::Clear::recursive(),
+                    )
+                    .map_err(err)?;
+            }
+        }
+        self.rec
+            .log(
+                paths::MAP_SIZE,
+                &rerun::Scalars::single(update.confirmed as f64),
+            )
+            .map_err(err)
     }
 
     fn log_camera(
@@ -122,8 +250,13 @@ impl Sink for RerunSink {
                     &rerun::Image::from_rgb24(frame.rgb.as_raw().clone(), [w, h]),
                 )
                 .map_err(err)?;
-            if let Some(mvs) = &result.mvs {
-                self.log_depth(paths::DEPTH, &mvs.depth)?;
+            match (&result.reconstruction, &result.mvs) {
+                (Some(rec), _) => {
+                    self.log_depth(paths::DEPTH, &rec.depth)?;
+                    self.log_plane_classes(frame, rec)?;
+                }
+                (None, Some(mvs)) => self.log_depth(paths::DEPTH, &mvs.depth)?,
+                (None, None) => {}
             }
         }
         // Source frustums: clear stale ones by logging every slot the selector can use.
@@ -136,6 +269,9 @@ impl Sink for RerunSink {
                     .log(entity.as_str(), &rerun::Clear::flat())
                     .map_err(err)?,
             }
+        }
+        if let Some(update) = &result.map {
+            self.log_map(update)?;
         }
         let t = &result.trace;
         if let (Some(a), Some(b)) = (t.mvs_start, t.mvs_end) {
@@ -151,9 +287,28 @@ impl Sink for RerunSink {
             self.rec
                 .log(
                     format!("{}/end_to_end", paths::LATENCY),
-                    &rerun::Scalars::single(ms(t.ingest, b)),
+                    &rerun::Scalars::single(ms(
+                        t.ingest,
+                        t.fuse_end.or(t.reconstruct_end).unwrap_or(b),
+                    )),
                 )
                 .map_err(err)?;
+            if let Some((d0, d1)) = t.detect {
+                self.rec
+                    .log(
+                        format!("{}/detect", paths::LATENCY),
+                        &rerun::Scalars::single(ms(d0, d1)),
+                    )
+                    .map_err(err)?;
+            }
+            if let (Some(r), Some(f)) = (t.reconstruct_end, t.fuse_end) {
+                self.rec
+                    .log(
+                        format!("{}/fuse", paths::LATENCY),
+                        &rerun::Scalars::single(ms(r, f)),
+                    )
+                    .map_err(err)?;
+            }
         }
         Ok(())
     }
