@@ -85,3 +85,40 @@ fn convert_then_info_round_trips_and_bad_paths_fail_cleanly() {
     let o = planemvs(&["info", src.to_str().unwrap(), "--intrinsics", "1,2,3"]);
     assert!(!o.status.success());
 }
+
+#[test]
+fn eval_stage_map_reports_the_map_object_on_the_bundled_synthetic_room() {
+    let rec = repo().join("recordings/synth_room1");
+    let v = json(&planemvs(&[
+        "eval",
+        rec.to_str().unwrap(),
+        "--stage",
+        "map",
+        "--json",
+    ]));
+    assert!(v["frames"].as_u64().unwrap() >= 50, "{v}");
+    let m = &v["map"];
+    for key in [
+        "precision",
+        "recall",
+        "normal_err_deg",
+        "offset_err_m",
+        "polygon_iou",
+        "chamfer_m",
+        "fscore",
+    ] {
+        let x = m[key]
+            .as_f64()
+            .unwrap_or_else(|| panic!("{key} missing: {m}"));
+        assert!(x.is_finite() && x >= 0.0, "{key} = {x}");
+    }
+    for key in ["precision", "recall", "polygon_iou", "fscore"] {
+        assert!(m[key].as_f64().unwrap() <= 1.0, "{key}: {m}");
+    }
+    // Measured 2026-12-12: something of the room is matched, with the geometry gates holding.
+    assert!(m["gt_matched"].as_u64().unwrap() >= 1, "{m}");
+    assert!(
+        m["normal_err_deg"].as_f64().unwrap() < 10.0 && m["offset_err_m"].as_f64().unwrap() < 0.05
+    );
+    assert!(v["plane_ap"].is_object() && v["depth_final"].is_object());
+}

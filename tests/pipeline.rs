@@ -5,18 +5,31 @@ use std::sync::atomic::AtomicBool;
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
+/// What the collecting sink saw of one frame.
+#[derive(Debug, Clone, Copy)]
+struct Seen {
+    id: u64,
+    mvs: bool,
+    sources: usize,
+    reconstructed: bool,
+    map_update: bool,
+}
+
 /// Collects what reaches the sinks.
-struct Collect(Arc<Mutex<Vec<(u64, bool, usize)>>>);
+struct Collect(Arc<Mutex<Vec<Seen>>>);
 
 impl Sink for Collect {
     fn name(&self) -> &'static str {
         "collect"
     }
     fn consume(&mut self, r: &FrameResult) -> Result<(), String> {
-        self.0
-            .lock()
-            .unwrap()
-            .push((r.frame.id, r.mvs.is_some(), r.sources.len()));
+        self.0.lock().unwrap().push(Seen {
+            id: r.frame.id,
+            mvs: r.mvs.is_some(),
+            sources: r.sources.len(),
+            reconstructed: r.reconstruction.is_some() && r.detections.is_some(),
+            map_update: r.map.is_some(),
+        });
         Ok(())
     }
     fn finish(&mut self) -> Result<(), String> {
@@ -43,7 +56,7 @@ fn lossless_pipeline_processes_every_frame_that_has_a_source_in_order() {
         |_| {},
     )
     .unwrap();
-    let stats = p.finish().unwrap();
+    let (stats, map) = p.finish_with_map().unwrap();
     assert_eq!(played.frames, 24);
     assert_eq!(stats.frames_in, 24);
     assert_eq!(stats.frames_skipped, 0);
@@ -54,11 +67,21 @@ fn lossless_pipeline_processes_every_frame_that_has_a_source_in_order() {
     assert!(stats.frames_processed >= 14, "{stats:?}");
     let seen = seen.lock().unwrap();
     assert_eq!(seen.len(), 24, "every frame reaches the sinks");
-    assert!(seen.windows(2).all(|w| w[1].0 > w[0].0) || stats.frames_no_source > 0);
+    assert!(seen.windows(2).all(|w| w[1].id > w[0].id) || stats.frames_no_source > 0);
     // The first frames cannot have a source (the camera has not moved 5 cm yet).
-    assert!(!seen[0].1 && seen[0].2 == 0);
-    assert!(seen.iter().filter(|s| s.1).all(|s| s.2 >= 1));
-    assert!(stats.latency_ms.contains_key("end_to_end") && stats.latency_ms.contains_key("mvs"));
+    assert!(!seen[0].mvs && seen[0].sources == 0);
+    assert!(seen.iter().filter(|s| s.mvs).all(|s| s.sources >= 1));
+    // Every frame MVS ran on was also detected, reconstructed and fused; the others were not.
+    assert!(
+        seen.iter()
+            .all(|s| s.mvs == s.reconstructed && s.mvs == s.map_update)
+    );
+    for stage in ["end_to_end", "mvs", "detect", "reconstruct", "fuse"] {
+        assert!(stats.latency_ms.contains_key(stage), "{stage}: {stats:?}");
+    }
+    assert!(stats.map.observations > 0, "{stats:?}");
+    assert_eq!(map.frames(), stats.frames_processed);
+    assert_eq!(map.confirmed().count(), stats.map.confirmed);
 }
 
 #[test]
@@ -90,19 +113,23 @@ fn realtime_pipeline_skips_and_counts_when_frames_arrive_faster_than_mvs() {
 fn run_writes_an_rrd_that_reads_back_with_the_design_layout() {
     let tmp = tempfile::tempdir().unwrap();
     let rrd = tmp.path().join("run.rrd");
+    let map_json = tmp.path().join("map.json");
+    let map_ply = tmp.path().join("map.ply");
     let rec = crate::util::repo().join("recordings/synth_room1");
     let out = std::process::Command::new(env!("CARGO_BIN_EXE_planemvs"))
         .args([
             "run",
             rec.to_str().unwrap(),
-            "--frames",
-            "14",
             "--lossless",
             "--rate",
             "max",
             "--json",
             "--rrd",
             rrd.to_str().unwrap(),
+            "--export",
+            map_json.to_str().unwrap(),
+            "--export",
+            map_ply.to_str().unwrap(),
         ])
         .output()
         .unwrap();
@@ -112,8 +139,21 @@ fn run_writes_an_rrd_that_reads_back_with_the_design_layout() {
         String::from_utf8_lossy(&out.stderr)
     );
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
-    assert_eq!(v["frames_in"], 14);
-    assert!(v["frames_processed"].as_u64().unwrap() >= 3, "{v}");
+    assert_eq!(v["frames_in"], 60);
+    assert!(v["frames_processed"].as_u64().unwrap() >= 50, "{v}");
+    let confirmed = v["map"]["confirmed"].as_u64().unwrap();
+    assert!(confirmed > 0, "{v}");
+    // The exports hold exactly the confirmed planes.
+    let doc: planemvs::export::MapDocument =
+        serde_json::from_str(&std::fs::read_to_string(&map_json).unwrap()).unwrap();
+    assert_eq!(doc.planes.len() as u64, confirmed);
+    assert!(
+        doc.planes
+            .iter()
+            .all(|p| !p.polygons.is_empty() && p.area_m2 > 0.0)
+    );
+    let ply = std::fs::read(&map_ply).unwrap();
+    assert!(ply.starts_with(b"ply\nformat binary_little_endian 1.0\n"));
     let (messages, entities) = planemvs::viz::rrd_entities(&rrd).unwrap();
     // The SDK batches rows into chunks on a timer, so the message count depends on load: only
     // its presence is checked; the entity layout is the real assertion.
@@ -122,13 +162,27 @@ fn run_writes_an_rrd_that_reads_back_with_the_design_layout() {
         "/world/camera",
         "/world/camera/rgb",
         "/world/camera/depth",
+        "/world/camera/planes",
         "/world/sources/0",
+        "/map/events",
+        "/stats/map/planes",
         "/stats/latency/mvs",
+        "/stats/latency/detect",
+        "/stats/latency/fuse",
     ] {
         assert!(
             entities.iter().any(|x| x == e),
             "{e} missing from {entities:?}"
         );
+    }
+    // Every exported plane has its mesh and boundary in the recording.
+    for p in &doc.planes {
+        for e in [
+            format!("/world/planes/{}", p.id),
+            format!("/world/planes/{}/boundary", p.id),
+        ] {
+            assert!(entities.contains(&e), "{e} missing from {entities:?}");
+        }
     }
 }
 
@@ -137,6 +191,7 @@ fn run_writes_an_rrd_that_reads_back_with_the_design_layout() {
 fn ctrl_c_stops_run_cleanly_and_the_rrd_is_complete() {
     let tmp = tempfile::tempdir().unwrap();
     let rrd = tmp.path().join("interrupted.rrd");
+    let map_json = tmp.path().join("interrupted_map.json");
     let rec = crate::util::repo().join("recordings/synth_room1");
     let child = std::process::Command::new(env!("CARGO_BIN_EXE_planemvs"))
         .args([
@@ -147,6 +202,8 @@ fn ctrl_c_stops_run_cleanly_and_the_rrd_is_complete() {
             "--json",
             "--rrd",
             rrd.to_str().unwrap(),
+            "--export",
+            map_json.to_str().unwrap(),
         ])
         .stdout(std::process::Stdio::piped())
         .stderr(std::process::Stdio::piped())
@@ -167,4 +224,9 @@ fn ctrl_c_stops_run_cleanly_and_the_rrd_is_complete() {
     let (messages, entities) =
         planemvs::viz::rrd_entities(&rrd).expect("the .rrd was flushed and decodes");
     assert!(messages > 0 && entities.iter().any(|e| e == "/world/camera"));
+    // The map is exported on Ctrl-C too (possibly with no confirmed plane yet).
+    let doc: planemvs::export::MapDocument =
+        serde_json::from_str(&std::fs::read_to_string(&map_json).expect("map written on Ctrl-C"))
+            .unwrap();
+    assert_eq!(doc.format, planemvs::export::MAP_FORMAT);
 }
