@@ -15,6 +15,7 @@ use serde::{Deserialize, Serialize};
 #[serde(default)]
 pub struct ObserveConfig {
     /// Mask pixels farther than this are not used (stereo depth error grows with depth²), m.
+    /// By default 5 (8 measured worse on 300-frame synthetic rooms: planes reaching out of the room).
     pub max_depth_m: f64,
     /// Mask pixels whose ray meets the plane at less than this angle are not used (at grazing
     /// incidence a small normal error moves the point far), degrees.
@@ -30,10 +31,10 @@ pub struct ObserveConfig {
 impl Default for ObserveConfig {
     fn default() -> Self {
         Self {
-            max_depth_m: 8.0,
+            max_depth_m: 5.0,
             min_incidence_deg: 12.0,
             min_points: 20,
-            support_rel: 0.1,
+            support_rel: 0.05,
         }
     }
 }
