@@ -291,7 +291,8 @@ fn score_pair(g: &GtSampled, f: &Fused) -> Option<PairScore> {
             inter_obs += usize::from(*seen);
         }
     }
-    let inter_m2 = inter as f64 * cell_area;
+    // GT samples are 2.5 cm apart and fused cells 5 cm: clamp the sampling noise.
+    let inter_m2 = (inter as f64 * cell_area).min(g.area_m2).min(f.area_m2);
     if inter_m2 < 0.1 * g.area_m2.min(f.area_m2) || inter == 0 {
         return None;
     }
@@ -317,7 +318,7 @@ fn score_pair(g: &GtSampled, f: &Fused) -> Option<PairScore> {
     }
     let iou = inter_m2 / (g.area_m2 + f.area_m2 - inter_m2).max(1e-12);
     let obs_m2 = n_obs as f64 * cell_area;
-    let inter_obs_m2 = inter_obs as f64 * cell_area;
+    let inter_obs_m2 = (inter_obs as f64 * cell_area).min(obs_m2).min(f.area_m2);
     let iou_observed = inter_obs_m2 / (obs_m2 + f.area_m2 - inter_obs_m2).max(1e-12);
     Some(PairScore {
         angle_deg,

@@ -251,6 +251,11 @@ pub fn evaluate(
                             &out.depth,
                             &observe_config,
                         ));
+                        map.check_visibility(&crate::fusion::DepthView {
+                            world_from_cam: &target.world_from_cam,
+                            intrinsics: &target.intrinsics,
+                            depth: &out.depth,
+                        });
                         fuse_ms += t1.elapsed().as_secs_f64() * 1e3;
                     }
                     if let Some(gt_depth) = &target.depth {

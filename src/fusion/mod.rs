@@ -14,7 +14,9 @@
 //! tentative plane. Planes touched in the frame are then tested against their neighbours with the
 //! same gates and merged when they are one plane (the older, confirmed id survives). A tentative plane
 //! becomes confirmed (event `Added`) after a few observations; one never confirmed within a number of
-//! frames of its last sighting is removed (`Removed`). Memory is bounded by the area seen: merging
+//! frames of its last sighting is removed (`Removed`), and so is any plane that later frames keep
+//! seeing through ([`PlaneMap::check_visibility`]: their measured depth lies well beyond it where it
+//! should block the view). Memory is bounded by the area seen: merging
 //! keeps one plane per surface, every extent is capped, and tentative planes expire.
 
 pub mod extent;
@@ -60,6 +62,16 @@ pub struct FusionConfig {
     pub confirm_view_span_m: f64,
     /// A tentative plane unseen for this many frames is removed.
     pub tentative_ttl_frames: u64,
+    /// Visibility check: a plane cell counts as seen through when a frame's measured depth at its
+    /// pixel is beyond the plane by more than this relative difference.
+    pub see_through_rel: f64,
+    /// … within this relative difference it counts as seen (support).
+    pub see_support_rel: f64,
+    /// A plane seen through (70 % of its in-view cells beyond it) in this many frames more than it
+    /// was seen (most cells agreeing) is removed.
+    pub see_through_frames: u32,
+    /// Visibility is checked out to this depth, m.
+    pub see_max_depth_m: f64,
     /// Voxel of the spatial index, m.
     pub index_voxel_m: f64,
     /// Points (and cells) sampled per gate test.
@@ -87,6 +99,10 @@ impl Default for FusionConfig {
             confirm_observations: 3,
             confirm_view_span_m: 0.3,
             tentative_ttl_frames: 30,
+            see_through_rel: 0.25,
+            see_support_rel: 0.05,
+            see_through_frames: 5,
+            see_max_depth_m: 5.0,
             index_voxel_m: 0.5,
             gate_samples: 200,
             max_cells_per_plane: 400_000,
@@ -127,10 +143,13 @@ pub enum MapEvent {
         /// The surviving plane.
         into: u64,
     },
-    /// A plane never confirmed expired.
+    /// A plane left the map: a tentative plane that expired, or a plane that later views saw
+    /// through (free space where it should be).
     Removed {
         /// Plane id.
         id: u64,
+        /// Whether it had been confirmed (published with `Added`).
+        confirmed: bool,
     },
 }
 
@@ -235,6 +254,8 @@ pub struct GlobalPlane {
     voxels: Vec<Voxel>,
     /// Frame counter at the last sighting (for expiry).
     last_frame: u64,
+    /// Frames whose depth saw through the plane, minus frames that saw it (floored at 0).
+    see_through_balance: u32,
 }
 
 impl GlobalPlane {
@@ -372,6 +393,9 @@ pub struct PlaneSnapshot {
 
 type Voxel = (i32, i32, i32);
 
+/// The extent is moved to a fresh basis when the fitted normal is more than 5° off the basis'.
+const REBASE_COS: f64 = 0.996_194_698_091_745_5;
+
 /// What one frame's integration changed.
 #[derive(Debug, Clone, Default)]
 pub struct IntegrateOutcome {
@@ -381,6 +405,17 @@ pub struct IntegrateOutcome {
     pub touched: Vec<u64>,
     /// Observations that started a new plane.
     pub created: usize,
+}
+
+/// One frame's measured depth, for the visibility check.
+#[derive(Debug, Clone, Copy)]
+pub struct DepthView<'a> {
+    /// Camera pose.
+    pub world_from_cam: &'a crate::geometry::Pose,
+    /// Intrinsics of `depth`.
+    pub intrinsics: &'a crate::geometry::Intrinsics,
+    /// Depth, metres, 0 = invalid.
+    pub depth: &'a crate::raster::DepthMap,
 }
 
 /// The global plane map.
@@ -614,6 +649,134 @@ impl PlaneMap {
         out
     }
 
+    /// Free-space check against one frame's measured depth: every plane with cells in the frame's
+    /// view frustum (found through the voxel index, so the cost does not grow with the map) is
+    /// projected; if most of its in-view cells have measured depth well beyond them, the frame saw
+    /// through it. A plane seen through in `see_through_frames` more frames than it was seen in is
+    /// removed. Returns the `Removed` events.
+    pub fn check_visibility(&mut self, view: &DepthView) -> Vec<MapEvent> {
+        let Some(voxels) = self.frustum_voxels(view) else {
+            return Vec::new();
+        };
+        let mut ids: Vec<u64> = voxels
+            .iter()
+            .filter_map(|v| self.index.get(v))
+            .flatten()
+            .copied()
+            .collect();
+        ids.sort_unstable();
+        ids.dedup();
+        let cam_from_world = view.world_from_cam.inverse();
+        let camera = view.world_from_cam.translation;
+        let k = view.intrinsics;
+        let (w, h) = view.depth.size();
+        let mut gone = Vec::new();
+        for id in ids {
+            let Some(plane) = self.planes.get_mut(&id) else {
+                continue;
+            };
+            let (mut in_view, mut through, mut seen) = (0usize, 0usize, 0usize);
+            for (cell, _) in plane.extent.sample(self.config.gate_samples) {
+                let x = plane.point_3d_of_cell(cell);
+                if plane.plane.normal.dot(camera - x) <= 0.0 {
+                    continue; // seen from behind: says nothing about this face
+                }
+                let xc = cam_from_world.transform_point(x);
+                if xc.z < 0.3 || xc.z > self.config.see_max_depth_m {
+                    continue;
+                }
+                let Some((u, v)) = k.project(xc) else {
+                    continue;
+                };
+                let (u, v) = (u.round(), v.round());
+                if u < 0.0 || v < 0.0 || u >= f64::from(w) || v >= f64::from(h) {
+                    continue;
+                }
+                let measured = f64::from(*view.depth.get(u as u32, v as u32));
+                if measured <= 0.0 {
+                    continue;
+                }
+                in_view += 1;
+                if measured > xc.z * (1.0 + self.config.see_through_rel) {
+                    through += 1;
+                } else if (measured - xc.z).abs() < xc.z * self.config.see_support_rel {
+                    seen += 1;
+                }
+            }
+            if in_view < 10 {
+                continue;
+            }
+            if 10 * through > 7 * in_view {
+                plane.see_through_balance += 1;
+                if plane.see_through_balance >= self.config.see_through_frames {
+                    gone.push((id, plane.confirmed));
+                }
+            } else if 2 * seen > in_view {
+                plane.see_through_balance = plane.see_through_balance.saturating_sub(1);
+            }
+        }
+        gone.into_iter()
+            .map(|(id, confirmed)| {
+                self.remove(id);
+                MapEvent::Removed { id, confirmed }
+            })
+            .collect()
+    }
+
+    /// Index voxels that may hold cells inside the view frustum (up to `see_max_depth_m`).
+    fn frustum_voxels(&self, view: &DepthView) -> Option<Vec<Voxel>> {
+        let k = view.intrinsics;
+        let far = self.config.see_max_depth_m;
+        let pose = &view.world_from_cam;
+        let (w, h) = (f64::from(k.width), f64::from(k.height));
+        let corners = [(0.0, 0.0), (w, 0.0), (0.0, h), (w, h)]
+            .map(|(u, v)| pose.transform_point(k.ray(u, v) * far));
+        let (lo, hi) = corners
+            .iter()
+            .fold((pose.translation, pose.translation), |(lo, hi), c| {
+                (lo.min(*c), hi.max(*c))
+            });
+        if !(lo.is_finite() && hi.is_finite()) {
+            return None;
+        }
+        let (a, b) = (self.voxel_of(lo), self.voxel_of(hi));
+        let cam_from_world = pose.inverse();
+        let half = self.config.index_voxel_m * 0.87; // half the voxel diagonal
+        let mut out = Vec::new();
+        for z in a.2..=b.2 {
+            for y in a.1..=b.1 {
+                for x in a.0..=b.0 {
+                    let key = (x, y, z);
+                    if !self.index.contains_key(&key) {
+                        continue;
+                    }
+                    let centre = (DVec3::new(f64::from(x), f64::from(y), f64::from(z)) + 0.5)
+                        * self.config.index_voxel_m;
+                    let c = cam_from_world.transform_point(centre);
+                    if c.z > -half && c.z < far + half {
+                        out.push(key);
+                    }
+                }
+            }
+        }
+        Some(out)
+    }
+
+    /// Takes a plane out of the map and the index.
+    fn remove(&mut self, id: u64) {
+        let Some(p) = self.planes.remove(&id) else {
+            return;
+        };
+        for v in p.voxels {
+            if let Some(list) = self.index.get_mut(&v) {
+                list.retain(|x| *x != id);
+                if list.is_empty() {
+                    self.index.remove(&v);
+                }
+            }
+        }
+    }
+
     fn same_plane(&self, a: &GlobalPlane, b: &GlobalPlane, depth_m: f64) -> bool {
         // Test the smaller plane's cells against the larger plane.
         let (small, large) = if a.extent.len() <= b.extent.len() {
@@ -677,6 +840,7 @@ impl PlaneMap {
                 moments: Moments::default(),
                 voxels: Vec::new(),
                 last_frame: self.frames,
+                see_through_balance: 0,
             },
         );
         self.expiry.push_back((self.frames, id));
@@ -750,6 +914,22 @@ impl PlaneMap {
             plane.spread_m = values[0].max(0.0).sqrt();
             plane.tilt_spread_rad = (values[0].max(0.0) / values[1]).sqrt().atan();
         }
+        // Cells live on the basis of the first sighting; once the fitted plane has turned away from
+        // it, orthogonal projection would shrink the extent: move the cells onto a fresh basis.
+        let basis = *plane.extent.basis();
+        if basis.normal().dot(plane.plane.normal) < REBASE_COS {
+            let origin =
+                basis.origin - plane.plane.normal * plane.plane.signed_distance(basis.origin);
+            let mut fresh = Extent::new(
+                PlaneBasis::new(plane.plane.normal, origin),
+                plane.extent.cell_m(),
+            );
+            for (cell, hits) in plane.extent.cells() {
+                let x = plane.point_3d_of_cell(cell);
+                fresh.add(fresh.cell_of(x), hits);
+            }
+            plane.extent = fresh;
+        }
     }
 
     /// Moves `gone` into `keep`; returns whether `gone` was confirmed.
@@ -791,6 +971,7 @@ impl PlaneMap {
         }
         k.last_frame = k.last_frame.max(g.last_frame);
         k.confirmed |= g.confirmed;
+        k.see_through_balance = k.see_through_balance.min(g.see_through_balance);
         k.view_span_m = k
             .view_span_m
             .max(g.view_span_m + k.first_camera.distance(g.first_camera));
@@ -828,17 +1009,11 @@ impl PlaneMap {
                 self.expiry.push_back((p.last_frame, id));
                 continue;
             }
-            let voxels = p.voxels.clone();
-            self.planes.remove(&id);
-            for v in voxels {
-                if let Some(list) = self.index.get_mut(&v) {
-                    list.retain(|x| *x != id);
-                    if list.is_empty() {
-                        self.index.remove(&v);
-                    }
-                }
-            }
-            events.push(MapEvent::Removed { id });
+            self.remove(id);
+            events.push(MapEvent::Removed {
+                id,
+                confirmed: false,
+            });
         }
     }
 }
@@ -1009,9 +1184,102 @@ mod tests {
         for _ in 1..10 {
             removed.extend(map.integrate(&[]).events);
         }
-        assert_eq!(removed, vec![MapEvent::Removed { id: 1 }]);
+        assert_eq!(
+            removed,
+            vec![MapEvent::Removed {
+                id: 1,
+                confirmed: false
+            }]
+        );
         assert!(map.is_empty());
         assert!(map.index.is_empty());
+    }
+
+    /// A confirmed 3 m × 2 m wall at y = 2 and a 64×48 camera at (1.5, 0, 1) looking along +y.
+    fn wall_and_camera() -> (PlaneMap, crate::geometry::Pose, crate::geometry::Intrinsics) {
+        let mut map = PlaneMap::new(FusionConfig::default());
+        for f in 0..3 {
+            map.integrate(&[wall(f, 0.0, 3.0, 0.0)]);
+        }
+        assert_eq!(map.confirmed().count(), 1);
+        let rotation = glam::DMat3::from_cols(DVec3::X, DVec3::NEG_Z, DVec3::Y);
+        let pose = crate::geometry::Pose::new(rotation, DVec3::new(1.5, 0.0, 1.0)).unwrap();
+        let k = crate::geometry::Intrinsics::new(40.0, 40.0, 31.5, 23.5, 64, 48).unwrap();
+        (map, pose, k)
+    }
+
+    #[test]
+    fn a_plane_that_views_keep_seeing_through_is_removed_and_seen_or_occluded_ones_stay() {
+        for (measured, removed) in [(3.0f32, true), (2.0, false), (1.0, false)] {
+            let (mut map, pose, k) = wall_and_camera();
+            let depth = crate::raster::Raster::filled(64, 48, measured);
+            let view = DepthView {
+                world_from_cam: &pose,
+                intrinsics: &k,
+                depth: &depth,
+            };
+            let mut events = Vec::new();
+            for _ in 0..6 {
+                events.extend(map.check_visibility(&view));
+            }
+            let expected = if removed {
+                vec![MapEvent::Removed {
+                    id: 1,
+                    confirmed: true,
+                }]
+            } else {
+                vec![]
+            };
+            assert_eq!(events, expected, "measured depth {measured} m");
+            assert_eq!(map.is_empty(), removed);
+            assert_eq!(map.index.is_empty(), removed);
+        }
+    }
+
+    #[test]
+    fn seeing_a_plane_again_cancels_earlier_see_through_evidence() {
+        let (mut map, pose, k) = wall_and_camera();
+        let through = crate::raster::Raster::filled(64, 48, 3.0f32);
+        let agree = crate::raster::Raster::filled(64, 48, 2.0f32);
+        for i in 0..12 {
+            let depth = if i % 2 == 0 { &through } else { &agree };
+            let events = map.check_visibility(&DepthView {
+                world_from_cam: &pose,
+                intrinsics: &k,
+                depth,
+            });
+            assert!(events.is_empty());
+        }
+        assert_eq!(map.len(), 1);
+    }
+
+    #[test]
+    fn a_turning_plane_moves_its_extent_to_a_fresh_basis_and_keeps_its_area() {
+        let mut map = PlaneMap::new(FusionConfig::default());
+        // Sightings of one 2 m × 2 m patch whose normal turns 3° per frame about z (well within the
+        // angle gate each time): after a few frames the fit is > 5° off the first basis.
+        for f in 0..6u64 {
+            let a = (3.0 * f as f64).to_radians();
+            let n = DVec3::new(a.sin(), -a.cos(), 0.0);
+            let along = DVec3::new(a.cos(), a.sin(), 0.0);
+            let mut o = wall(f, 0.0, 2.0, 0.0);
+            o.points = (0..=66)
+                .flat_map(|j| (0..=66).map(move |i| (i, j)))
+                .map(|(i, j)| {
+                    DVec3::new(0.0, 2.0, 0.0)
+                        + along * (i as f64 * 0.03)
+                        + DVec3::Z * (j as f64 * 0.03)
+                })
+                .collect();
+            o.weights = vec![1.0; o.points.len()];
+            o.plane = WorldPlane::new(n, -n.dot(DVec3::new(0.0, 2.0, 0.0))).unwrap();
+            map.integrate(&[o]);
+        }
+        assert_eq!(map.len(), 1);
+        let p = map.get(1).unwrap();
+        assert!(p.extent.basis().normal().dot(p.plane.normal) > REBASE_COS);
+        let area = p.shape(map.config()).area_m2();
+        assert!((area - 4.0).abs() < 0.8, "{area}");
     }
 
     #[test]

@@ -476,7 +476,14 @@ impl Pipeline {
                 let inputs = item.reconstruction.as_ref().zip(item.mvs.as_ref());
                 let update = inputs.map(|(rec, mvs)| {
                     let obs = crate::fusion::observe(&item.frame, rec, &mvs.depth, &observe_config);
-                    let outcome = map.integrate(&obs);
+                    let mut outcome = map.integrate(&obs);
+                    outcome
+                        .events
+                        .extend(map.check_visibility(&crate::fusion::DepthView {
+                            world_from_cam: &item.frame.world_from_cam,
+                            intrinsics: &item.frame.intrinsics,
+                            depth: &mvs.depth,
+                        }));
                     stats.observations += obs.len() as u64;
                     for e in &outcome.events {
                         match e {

@@ -158,10 +158,14 @@ impl RerunSink {
                     "INFO",
                 ),
                 // Tentative planes were never shown: debug level, so the log can hide them.
-                MapEvent::Removed { id } => (
-                    format!("removed plane {id} (never confirmed)"),
+                MapEvent::Removed { id, confirmed } => (
+                    if confirmed {
+                        format!("removed plane {id} (seen through)")
+                    } else {
+                        format!("removed plane {id} (never confirmed)")
+                    },
                     Some(id),
-                    "DEBUG",
+                    if confirmed { "INFO" } else { "DEBUG" },
                 ),
             };
             self.rec
