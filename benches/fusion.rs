@@ -45,6 +45,7 @@ fn patch(
 /// A map of `planes` confirmed 2 m planes: rooms of 6 planes side by side, 10 m apart.
 fn map_with(planes: usize) -> PlaneMap {
     let mut map = PlaneMap::new(FusionConfig::default());
+    assert!(FusionConfig::default().confirm_observations <= 6);
     let normals = [
         DVec3::X,
         DVec3::NEG_X,
@@ -61,7 +62,8 @@ fn map_with(planes: usize) -> PlaneMap {
             patch(0, n, centre, 2.0, DVec3::new(room * 10.0, 0.0, 0.0))
         })
         .collect();
-    for f in 0..3u64 {
+    // Six sightings from cameras 1 m apart in all: every plane is confirmed (and never expires).
+    for f in 0..6u64 {
         let moved: Vec<PlaneObservation> = obs
             .iter()
             .map(|o| PlaneObservation {
@@ -72,6 +74,7 @@ fn map_with(planes: usize) -> PlaneMap {
             .collect();
         map.integrate(&moved);
     }
+    assert_eq!(map.confirmed().count(), planes);
     map
 }
 
@@ -105,7 +108,7 @@ fn fusion(c: &mut Criterion) {
     }
     // Boundary polygons + mesh of one 4 m × 3 m wall on 5 cm cells.
     let mut map = PlaneMap::new(FusionConfig::default());
-    for f in 0..3u64 {
+    for f in 0..6u64 {
         map.integrate(&[patch(
             f,
             DVec3::NEG_Y,

@@ -75,6 +75,9 @@ enum Command {
         /// MVS settings as JSON (any subset of the fields; the rest keep their defaults).
         #[arg(long)]
         mvs_config: Option<PathBuf>,
+        /// Fusion settings as JSON for stage `map` (any subset of the fields).
+        #[arg(long)]
+        fusion_config: Option<PathBuf>,
         /// Print one JSON object instead of a table.
         #[arg(long)]
         json: bool,
@@ -282,6 +285,18 @@ fn sinks(rerun: &RerunArgs, pipe: &PipeArgs) -> Result<Vec<Box<dyn Sink>>> {
     Ok(sinks)
 }
 
+/// A settings struct from a JSON file (any subset of its fields), or its defaults.
+fn read_config<T: serde::de::DeserializeOwned + Default>(
+    path: Option<&std::path::Path>,
+) -> Result<T> {
+    let Some(path) = path else {
+        return Ok(T::default());
+    };
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))
+}
+
 /// Writes the map to every `--export` path; returns how many failed (each reported on stderr).
 fn export_map(map: &planemvs::fusion::PlaneMap, pipe: &PipeArgs) -> usize {
     let mut failed = 0;
@@ -427,18 +442,12 @@ fn run(cli: Cli) -> Result<ExitCode> {
             sources,
             dump,
             mvs_config,
+            fusion_config,
             json,
         } => {
             let seq = source.open()?;
-            let mvs = match &mvs_config {
-                Some(path) => {
-                    let text = std::fs::read_to_string(path)
-                        .with_context(|| format!("reading {}", path.display()))?;
-                    serde_json::from_str(&text)
-                        .with_context(|| format!("parsing {}", path.display()))?
-                }
-                None => planemvs::mvs::MvsConfig::default(),
-            };
+            let mvs = read_config(mvs_config.as_deref())?;
+            let fusion = read_config(fusion_config.as_deref())?;
             let options = planemvs::eval::runner::EvalOptions {
                 stage,
                 max_frames: frames,
@@ -447,6 +456,7 @@ fn run(cli: Cli) -> Result<ExitCode> {
                     ..Default::default()
                 },
                 mvs,
+                fusion,
                 dump_dir: dump,
             };
             let report =

@@ -115,7 +115,8 @@ fn run_writes_an_rrd_that_reads_back_with_the_design_layout() {
     let rrd = tmp.path().join("run.rrd");
     let map_json = tmp.path().join("map.json");
     let map_ply = tmp.path().join("map.ply");
-    let rec = crate::util::repo().join("recordings/synth_room1");
+    // The real sample: its camera moves far enough for planes to be confirmed.
+    let rec = crate::util::repo().join("recordings/hololens_000");
     let out = std::process::Command::new(env!("CARGO_BIN_EXE_planemvs"))
         .args([
             "run",
@@ -139,8 +140,8 @@ fn run_writes_an_rrd_that_reads_back_with_the_design_layout() {
         String::from_utf8_lossy(&out.stderr)
     );
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
-    assert_eq!(v["frames_in"], 60);
-    assert!(v["frames_processed"].as_u64().unwrap() >= 50, "{v}");
+    assert_eq!(v["frames_in"], 40);
+    assert!(v["frames_processed"].as_u64().unwrap() >= 30, "{v}");
     let confirmed = v["map"]["confirmed"].as_u64().unwrap();
     assert!(confirmed > 0, "{v}");
     // The exports hold exactly the confirmed planes.

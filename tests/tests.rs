@@ -7,6 +7,8 @@ mod util;
 mod cli;
 /// Every external layout on small fixture directories the tests write, malformed files included.
 mod datasets;
+/// The fused global plane map of a long synthetic sequence.
+mod map;
 /// Plane MVS on synthetic views with exact ground truth.
 mod mvs;
 /// The streaming pipeline in-process, and its Rerun output.

@@ -49,6 +49,8 @@ pub struct EvalOptions {
     pub select: SelectConfig,
     /// MVS settings.
     pub mvs: MvsConfig,
+    /// Fusion settings (stage `map`).
+    pub fusion: crate::fusion::FusionConfig,
     /// Write per-frame PNGs (colour, depth, GT, error) here.
     pub dump_dir: Option<PathBuf>,
 }
@@ -214,7 +216,7 @@ pub fn evaluate(
     let mut timing_sum = MvsTimings::default();
     let with_planes = options.stage != Stage::Mvs;
     let with_map = options.stage == Stage::Map;
-    let mut map = crate::fusion::PlaneMap::new(crate::fusion::FusionConfig::default());
+    let mut map = crate::fusion::PlaneMap::new(options.fusion);
     let observe_config = crate::fusion::ObserveConfig::default();
     let mut map_gt = source.world_planes().map(super::map::MapGroundTruth::new);
     let mut fuse_ms = 0.0;

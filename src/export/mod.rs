@@ -200,7 +200,7 @@ mod tests {
                 (0..=60).map(move |i| DVec3::new(i as f64 * 0.025, j as f64 * 0.025, 0.0))
             })
             .collect();
-        for f in 0..3 {
+        for f in 0..6 {
             map.integrate(&[PlaneObservation {
                 frame_id: f,
                 timestamp_ns: f as i64 * 1000,
@@ -226,12 +226,12 @@ mod tests {
         let doc: MapDocument =
             serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
         assert_eq!(doc.format, MAP_FORMAT);
-        assert_eq!(doc.frames, 3);
+        assert_eq!(doc.frames, 6);
         assert_eq!(doc.planes.len(), 1);
         let p = &doc.planes[0];
         assert_eq!(p.class, PlaneClass::Floor);
-        assert_eq!(p.observations, 3);
-        assert_eq!((p.first_seen.frame_id, p.last_seen.frame_id), (0, 2));
+        assert_eq!(p.observations, 6);
+        assert_eq!((p.first_seen.frame_id, p.last_seen.frame_id), (0, 5));
         assert!((p.normal[2].abs() - 1.0).abs() < 1e-9 && p.offset.abs() < 1e-9);
         // 1.5 m × 1 m of points on 5 cm cells: the cells cover 1.55 × 1.05 m at most.
         assert!((p.area_m2 - 1.5).abs() < 0.2, "{}", p.area_m2);

@@ -96,8 +96,8 @@ impl Default for FusionConfig {
             min_overlap: 0.1,
             overlap_radius_cells: 2,
             merge_min_cells: 10,
-            confirm_observations: 3,
-            confirm_view_span_m: 0.3,
+            confirm_observations: 5,
+            confirm_view_span_m: 0.6,
             tentative_ttl_frames: 30,
             see_through_rel: 0.25,
             see_support_rel: 0.05,
@@ -1029,6 +1029,16 @@ impl GlobalPlane {
 mod tests {
     use super::*;
 
+    /// The defaults, confirming after 3 sightings from cameras 0.3 m apart (the test sightings
+    /// step 0.2 m per frame).
+    fn config() -> FusionConfig {
+        FusionConfig {
+            confirm_observations: 3,
+            confirm_view_span_m: 0.3,
+            ..FusionConfig::default()
+        }
+    }
+
     /// An observation of the rectangle `origin + a·u + b·v`, a ∈ [0, w], b ∈ [0, h], on a grid of
     /// `step` metres, with the plane shifted by `shift` along its normal; seen from `depth` metres.
     fn rect_obs(
@@ -1096,7 +1106,7 @@ mod tests {
 
     #[test]
     fn repeated_sightings_fuse_into_one_plane_confirmed_on_the_third() {
-        let mut map = PlaneMap::new(FusionConfig::default());
+        let mut map = PlaneMap::new(config());
         let shifts = [0.01, -0.01, 0.005];
         let mut events = Vec::new();
         for (f, s) in shifts.iter().enumerate() {
@@ -1119,7 +1129,7 @@ mod tests {
 
     #[test]
     fn parallel_surfaces_and_opposite_faces_stay_apart() {
-        let mut map = PlaneMap::new(FusionConfig::default());
+        let mut map = PlaneMap::new(config());
         for f in 0..3 {
             let back_face = rect_obs(f, DVec3::Y, DVec3::new(0.0, 2.0, 0.0), (3.0, 2.0), 0.0, 2.0);
             map.integrate(&[wall(f, 0.0, 3.0, 0.0), wall(f, 0.0, 3.0, 0.25), back_face]);
@@ -1135,11 +1145,11 @@ mod tests {
             o.median_depth_m = 6.0;
             o
         };
-        let mut map = PlaneMap::new(FusionConfig::default());
+        let mut map = PlaneMap::new(config());
         map.integrate(&[far(0, 0.0)]);
         map.integrate(&[far(1, 0.12)]);
         assert_eq!(map.len(), 1, "12 cm at 6 m is within the gate");
-        let mut map = PlaneMap::new(FusionConfig::default());
+        let mut map = PlaneMap::new(config());
         map.integrate(&[wall(0, 0.0, 3.0, 0.0)]);
         map.integrate(&[wall(1, 0.0, 3.0, 0.12)]);
         assert_eq!(map.len(), 2, "12 cm at 2 m is not");
@@ -1147,7 +1157,7 @@ mod tests {
 
     #[test]
     fn two_halves_that_meet_merge_into_the_older_plane() {
-        let mut map = PlaneMap::new(FusionConfig::default());
+        let mut map = PlaneMap::new(config());
         for f in 0..3 {
             map.integrate(&[wall(f, 0.0, 1.5, 0.0)]);
         }
@@ -1176,7 +1186,7 @@ mod tests {
     fn planes_never_confirmed_expire_and_the_index_forgets_them() {
         let config = FusionConfig {
             tentative_ttl_frames: 5,
-            ..FusionConfig::default()
+            ..config()
         };
         let mut map = PlaneMap::new(config);
         map.integrate(&[wall(0, 0.0, 1.0, 0.0)]);
@@ -1197,7 +1207,7 @@ mod tests {
 
     /// A confirmed 3 m × 2 m wall at y = 2 and a 64×48 camera at (1.5, 0, 1) looking along +y.
     fn wall_and_camera() -> (PlaneMap, crate::geometry::Pose, crate::geometry::Intrinsics) {
-        let mut map = PlaneMap::new(FusionConfig::default());
+        let mut map = PlaneMap::new(config());
         for f in 0..3 {
             map.integrate(&[wall(f, 0.0, 3.0, 0.0)]);
         }
@@ -1255,7 +1265,7 @@ mod tests {
 
     #[test]
     fn a_turning_plane_moves_its_extent_to_a_fresh_basis_and_keeps_its_area() {
-        let mut map = PlaneMap::new(FusionConfig::default());
+        let mut map = PlaneMap::new(config());
         // Sightings of one 2 m × 2 m patch whose normal turns 3° per frame about z (well within the
         // angle gate each time): after a few frames the fit is > 5° off the first basis.
         for f in 0..6u64 {
@@ -1284,7 +1294,7 @@ mod tests {
 
     #[test]
     fn snapshot_has_polygon_mesh_and_voted_class() {
-        let mut map = PlaneMap::new(FusionConfig::default());
+        let mut map = PlaneMap::new(config());
         for f in 0..3 {
             let mut o = wall(f, 0.0, 2.0, 0.0);
             if f == 2 {

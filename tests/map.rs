@@ -1,0 +1,28 @@
+use planemvs::eval::runner::{EvalOptions, Stage, evaluate};
+use planemvs::synth::{SynthConfig, SynthSequence};
+
+/// The fused map of a 300-frame synthetic room (seed 5, 640×480, rendered in memory) against its
+/// world planes. Bounds are set from the measurement of 2026-12-12 (precision 0.6 with 5 fused
+/// planes, recall 4/18, normal 1.09°, offset 1.8 cm, F-score 0.45), with margin for run-to-run
+/// float differences: the map is sparse, but what it holds is right.
+#[test]
+fn a_300_frame_room_fuses_into_accurate_planes() {
+    let seq = SynthSequence::new(SynthConfig::new(5, 300));
+    let options = EvalOptions {
+        stage: Stage::Map,
+        max_frames: None,
+        select: Default::default(),
+        mvs: Default::default(),
+        fusion: Default::default(),
+        dump_dir: None,
+    };
+    let report = evaluate(&seq, &options, |_, _| {}).unwrap();
+    let m = report.map.expect("synthetic rooms have world planes");
+    eprintln!("{m:?}");
+    assert!(m.gt_planes >= 12, "{m:?}");
+    assert!(m.gt_matched >= 3, "{m:?}");
+    assert!(m.precision >= 0.4, "{m:?}");
+    assert!(m.normal_err_deg < 2.0, "{m:?}");
+    assert!(m.offset_err_m < 0.035, "{m:?}");
+    assert!(m.fscore > 0.35, "{m:?}");
+}
