@@ -1,12 +1,14 @@
-//! Fusion speed: one frame of observations integrated into maps of 10 to 10 000 planes (budget
-//! 2 ms with 1000 planes, flat as the map grows), and the boundary + mesh of one large plane.
+//! Fusion speed: one frame of observations integrated into maps of 12 to 12 000 planes, and the
+//! visibility check of one 640×480 depth map against them (budget for both: 2 ms with 1000 planes,
+//! flat as the map grows); the boundary + mesh of one large plane.
 //! Run with `cargo bench --bench fusion`.
 
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use glam::{DVec2, DVec3};
 use planemvs::PlaneClass;
-use planemvs::fusion::{FusionConfig, PlaneBasis, PlaneMap, PlaneObservation};
-use planemvs::geometry::WorldPlane;
+use planemvs::fusion::{DepthView, FusionConfig, PlaneBasis, PlaneMap, PlaneObservation};
+use planemvs::geometry::{Intrinsics, Pose, WorldPlane};
+use planemvs::raster::Raster;
 use std::hint::black_box;
 
 /// A `size`-metre square patch of points every 2.5 cm on the plane through `centre` with `normal`.
@@ -98,12 +100,31 @@ fn fusion(c: &mut Criterion) {
             patch(10, n, centre, 1.0, DVec3::ZERO)
         })
         .collect();
+    // The frame's measured depth for the visibility check: a 640×480 camera at the centre of room 0
+    // looking along +y, every pixel 2 m away (on the wall it faces).
+    let k = Intrinsics::new(577.0, 577.0, 319.5, 239.5, 640, 480).expect("intrinsics");
+    let pose = Pose::new(
+        glam::DMat3::from_cols(DVec3::X, DVec3::NEG_Z, DVec3::Y),
+        DVec3::ZERO,
+    )
+    .expect("pose");
+    let depth = Raster::filled(640, 480, 2.0f32);
+    let view = DepthView {
+        world_from_cam: &pose,
+        intrinsics: &k,
+        depth: &depth,
+    };
     for planes in [12usize, 120, 1200, 12_000] {
         let mut map = map_with(planes);
         group.bench_with_input(
             BenchmarkId::new("integrate_frame", planes),
             &planes,
             |b, _| b.iter(|| black_box(map.integrate(&frame))),
+        );
+        group.bench_with_input(
+            BenchmarkId::new("visibility_check", planes),
+            &planes,
+            |b, _| b.iter(|| black_box(map.check_visibility(&view))),
         );
     }
     // Boundary polygons + mesh of one 4 m × 3 m wall on 5 cm cells.
