@@ -388,6 +388,21 @@ impl Shape {
         &self.basis
     }
 
+    /// Whether the cell a 3D point projects into is occupied.
+    pub fn contains_point(&self, x: DVec3) -> bool {
+        let p = self.basis.to_2d(x) / self.cell_m;
+        let (cx, cy) = (p.x.floor() as i64, p.y.floor() as i64);
+        self.at(cx - i64::from(self.x0), cy - i64::from(self.y0))
+    }
+
+    /// The 3D point (on the basis plane) at fraction `(a, b)` ∈ [0, 1]² of a cell.
+    pub fn point_in_cell(&self, c: Cell, a: f64, b: f64) -> DVec3 {
+        self.basis.to_3d(DVec2::new(
+            (f64::from(c.0) + a) * self.cell_m,
+            (f64::from(c.1) + b) * self.cell_m,
+        ))
+    }
+
     /// Occupied cells, as cell indices.
     pub fn occupied(&self) -> impl Iterator<Item = Cell> + '_ {
         self.occ

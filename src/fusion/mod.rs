@@ -285,8 +285,7 @@ impl GlobalPlane {
 
     /// Projects an in-plane point of the extent's frame onto the fitted plane.
     pub fn point_3d(&self, p: DVec2) -> DVec3 {
-        let x = self.extent.basis().to_3d(p);
-        x - self.plane.normal * self.plane.signed_distance(x)
+        self.plane.project(self.extent.basis().to_3d(p))
     }
 
     /// A full description of the plane for sinks and export (boundary and mesh computed here).
@@ -316,21 +315,23 @@ impl GlobalPlane {
             mesh.triangles.push([base, base + 2, base + 3]);
         }
         PlaneSnapshot {
-            id: self.id,
+            record: PlaneRecord {
+                id: self.id,
+                class: self.class(),
+                colour: self.colour.map(|c| c.round().clamp(0.0, 255.0) as u8),
+                normal: self.plane.normal.to_array(),
+                offset: self.plane.offset,
+                offset_sigma_m: self.offset_sigma_m(),
+                normal_sigma_deg: self.normal_sigma_deg(),
+                area_m2: shape.area_m2(),
+                observations: self.observations,
+                first_seen: self.first_seen,
+                last_seen: self.last_seen,
+                polygons,
+            },
             confirmed: self.confirmed,
-            class: self.class(),
-            colour: self.colour.map(|c| c.round().clamp(0.0, 255.0) as u8),
-            normal: self.plane.normal.to_array(),
-            offset: self.plane.offset,
-            offset_sigma_m: self.offset_sigma_m(),
-            normal_sigma_deg: self.normal_sigma_deg(),
             spread_m: self.spread_m,
-            observations: self.observations,
             weight: self.weight,
-            first_seen: self.first_seen,
-            last_seen: self.last_seen,
-            area_m2: shape.area_m2(),
-            polygons,
             mesh,
         }
     }
@@ -354,44 +355,69 @@ pub struct PlaneMesh {
     pub triangles: Vec<[u32; 3]>,
 }
 
-/// Everything about one plane at one moment, for sinks and export.
+/// What a plane is, as published: one entry of `map.json`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct PlaneSnapshot {
+pub struct PlaneRecord {
     /// Stable id.
     pub id: u64,
-    /// Confirmed (published) or tentative.
-    pub confirmed: bool,
-    /// Voted class.
+    /// Semantic class (by vote).
     pub class: PlaneClass,
     /// Mean observed colour.
     pub colour: [u8; 3],
-    /// Unit normal (towards the observing cameras).
+    /// Plane equation `normalᵀX + offset = 0` (world frame, metres; normal towards the cameras).
     pub normal: [f64; 3],
-    /// Offset: `normalᵀX + offset = 0`.
+    /// Offset, m.
     pub offset: f64,
     /// Standard error of the offset, m.
     pub offset_sigma_m: f64,
     /// Standard error of the normal, degrees.
     pub normal_sigma_deg: f64,
-    /// RMS disagreement of the fused observations, m.
-    pub spread_m: f64,
-    /// Observations fused.
+    /// Area of the observed extent, m².
+    pub area_m2: f64,
+    /// Per-frame observations fused.
     pub observations: u32,
-    /// Sum of point weights.
-    pub weight: f64,
     /// First sighting.
     pub first_seen: Sighting,
     /// Last sighting.
     pub last_seen: Sighting,
-    /// Area of the extent, m².
-    pub area_m2: f64,
-    /// Boundary polygons.
+    /// Boundary: outer rings with holes.
     pub polygons: Vec<Polygon3>,
+}
+
+/// Everything about one plane at one moment, for sinks and export: its record, and what only
+/// viewers and diagnostics need.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlaneSnapshot {
+    /// The published description.
+    pub record: PlaneRecord,
+    /// Confirmed (published) or tentative.
+    pub confirmed: bool,
+    /// RMS disagreement of the fused observations, m.
+    pub spread_m: f64,
+    /// Sum of point weights.
+    pub weight: f64,
     /// Triangulated extent.
     pub mesh: PlaneMesh,
 }
 
 type Voxel = (i32, i32, i32);
+
+/// The index voxel (of side `voxel_m`) holding a point.
+fn voxel_key(x: DVec3, voxel_m: f64) -> Voxel {
+    let v = x / voxel_m;
+    (v.x.floor() as i32, v.y.floor() as i32, v.z.floor() as i32)
+}
+
+/// Moves a running mean colour of weight `weight` towards `other` of weight `other_weight`.
+fn blend_colour(colour: &mut [f32; 3], weight: f64, other: [f32; 3], other_weight: f64) {
+    let total = weight + other_weight;
+    if total > 0.0 {
+        let a = (other_weight / total) as f32;
+        for (c, o) in colour.iter_mut().zip(other) {
+            *c += (o - *c) * a;
+        }
+    }
+}
 
 /// The extent is moved to a fresh basis when the fitted normal is more than 5° off the basis'.
 const REBASE_COS: f64 = 0.996_194_698_091_745_5;
@@ -401,10 +427,11 @@ const REBASE_COS: f64 = 0.996_194_698_091_745_5;
 pub struct IntegrateOutcome {
     /// Events, in order.
     pub events: Vec<MapEvent>,
-    /// Ids of planes that took observations or absorbed another plane this frame (still present).
+    /// Ids of planes that took observations or absorbed another plane this frame (some may have
+    /// been removed since by [`PlaneMap::check_visibility`]).
     pub touched: Vec<u64>,
-    /// Observations that started a new plane.
-    pub created: usize,
+    /// Observations fused.
+    pub observations: usize,
 }
 
 /// One frame's measured depth, for the visibility check.
@@ -428,6 +455,8 @@ pub struct PlaneMap {
     expiry: VecDeque<(u64, u64)>,
     next_id: u64,
     frames: u64,
+    /// Planes with `confirmed` set (kept up to date: read every frame).
+    confirmed_len: usize,
 }
 
 /// The gate quantities between an observation (or plane) and a plane.
@@ -449,6 +478,7 @@ impl PlaneMap {
             expiry: VecDeque::new(),
             next_id: 1,
             frames: 0,
+            confirmed_len: 0,
         }
     }
 
@@ -472,6 +502,11 @@ impl PlaneMap {
         self.planes.get(&id)
     }
 
+    /// Number of confirmed planes.
+    pub fn confirmed_len(&self) -> usize {
+        self.confirmed_len
+    }
+
     /// Number of planes (tentative included).
     pub fn len(&self) -> usize {
         self.planes.len()
@@ -488,8 +523,7 @@ impl PlaneMap {
     }
 
     fn voxel_of(&self, x: DVec3) -> Voxel {
-        let v = x / self.config.index_voxel_m;
-        (v.x.floor() as i32, v.y.floor() as i32, v.z.floor() as i32)
+        voxel_key(x, self.config.index_voxel_m)
     }
 
     /// Planes with cells in the voxels of `points`, probed half a voxel either side along `normal`
@@ -543,11 +577,33 @@ impl PlaneMap {
             + 2.0 * plane.offset_sigma_m()
     }
 
+    /// Fuses one frame end to end: the observations of its reconstruction, then the visibility
+    /// check against its pixel-planar depth. What the pipeline's fuse stage and `eval --stage map`
+    /// both run.
+    pub fn fuse_frame(
+        &mut self,
+        frame: &crate::frame::PosedFrame,
+        rec: &crate::reconstruct::Reconstruction,
+        pixel_depth: &crate::raster::DepthMap,
+        observe_config: &ObserveConfig,
+    ) -> IntegrateOutcome {
+        let mut outcome = self.integrate(&observe(frame, rec, pixel_depth, observe_config));
+        outcome.events.extend(self.check_visibility(&DepthView {
+            world_from_cam: &frame.world_from_cam,
+            intrinsics: &frame.intrinsics,
+            depth: pixel_depth,
+        }));
+        outcome
+    }
+
     /// Fuses one frame's observations; returns what changed. Cost is bounded by the observations
     /// and their neighbourhoods, not by the map size.
     pub fn integrate(&mut self, observations: &[PlaneObservation]) -> IntegrateOutcome {
         self.frames += 1;
-        let mut out = IntegrateOutcome::default();
+        let mut out = IntegrateOutcome {
+            observations: observations.len(),
+            ..IntegrateOutcome::default()
+        };
         let mut touched: Vec<(u64, Vec<DVec3>, f64)> = Vec::new();
         for obs in observations {
             let step = obs
@@ -575,10 +631,7 @@ impl PlaneMap {
             }
             let id = match best {
                 Some((_, id)) => id,
-                None => {
-                    out.created += 1;
-                    self.create(obs)
-                }
+                None => self.create(obs),
             };
             self.absorb_observation(id, obs);
             match touched.iter_mut().find(|(t, _, _)| *t == id) {
@@ -591,11 +644,14 @@ impl PlaneMap {
         }
         // Merge touched planes with neighbours that turn out to be the same plane.
         let mut merged_into: FxMap<u64, u64> = FxMap::default();
-        for (id, samples, depth) in &touched {
-            let mut id = *id;
+        let survivor = |merged_into: &FxMap<u64, u64>, mut id: u64| {
             while let Some(&to) = merged_into.get(&id) {
                 id = to;
             }
+            id
+        };
+        for (id, samples, depth) in &touched {
+            let mut id = survivor(&merged_into, *id);
             let Some(normal) = self.planes.get(&id).map(|p| p.plane.normal) else {
                 continue;
             };
@@ -623,10 +679,7 @@ impl PlaneMap {
         // Confirmation and update events for what is still present.
         let mut seen: Vec<u64> = Vec::new();
         for (id, _, _) in &touched {
-            let mut id = *id;
-            while let Some(&to) = merged_into.get(&id) {
-                id = to;
-            }
+            let id = survivor(&merged_into, *id);
             if seen.contains(&id) {
                 continue;
             }
@@ -639,6 +692,7 @@ impl PlaneMap {
                 && p.view_span_m >= self.config.confirm_view_span_m
             {
                 p.confirmed = true;
+                self.confirmed_len += 1;
                 out.events.push(MapEvent::Added { id });
             } else if p.confirmed {
                 out.events.push(MapEvent::Updated { id });
@@ -764,16 +818,9 @@ impl PlaneMap {
 
     /// Takes a plane out of the map and the index.
     fn remove(&mut self, id: u64) {
-        let Some(p) = self.planes.remove(&id) else {
-            return;
-        };
-        for v in p.voxels {
-            if let Some(list) = self.index.get_mut(&v) {
-                list.retain(|x| *x != id);
-                if list.is_empty() {
-                    self.index.remove(&v);
-                }
-            }
+        if let Some(p) = self.planes.remove(&id) {
+            Self::unindex(&mut self.index, id, &p.voxels);
+            self.confirmed_len -= usize::from(p.confirmed);
         }
     }
 
@@ -812,7 +859,7 @@ impl PlaneMap {
         let id = self.next_id;
         self.next_id += 1;
         let moments = Moments::of(&obs.points, &obs.weights);
-        let origin = moments.mean - obs.plane.normal * obs.plane.signed_distance(moments.mean);
+        let origin = obs.plane.project(moments.mean);
         let seen = Sighting {
             frame_id: obs.frame_id,
             timestamp_ns: obs.timestamp_ns,
@@ -847,37 +894,49 @@ impl PlaneMap {
         id
     }
 
-    /// Registers a new cell's voxel in the index.
-    fn index_cell(
+    /// Adds `hits` to a cell of `plane`'s extent (a new cell only while the extent is under the
+    /// cap) and registers a new cell's voxel in the index.
+    fn add_cell(
         index: &mut FxMap<Voxel, Vec<u64>>,
-        voxels: &mut Vec<Voxel>,
-        id: u64,
-        voxel: Voxel,
+        config: &FusionConfig,
+        plane: &mut GlobalPlane,
+        cell: extent::Cell,
+        hits: u32,
     ) {
-        if !voxels.contains(&voxel) {
-            voxels.push(voxel);
-            index.entry(voxel).or_default().push(id);
+        if plane.extent.len() >= config.max_cells_per_plane && plane.extent.hits(cell) == 0 {
+            return;
+        }
+        if plane.extent.add(cell, hits) {
+            let voxel = voxel_key(plane.extent.cell_centre(cell), config.index_voxel_m);
+            if !plane.voxels.contains(&voxel) {
+                plane.voxels.push(voxel);
+                index.entry(voxel).or_default().push(plane.id);
+            }
+        }
+    }
+
+    /// Takes `id` out of the voxel lists it is registered in.
+    fn unindex(index: &mut FxMap<Voxel, Vec<u64>>, id: u64, voxels: &[Voxel]) {
+        for v in voxels {
+            if let Some(list) = index.get_mut(v) {
+                list.retain(|x| *x != id);
+                if list.is_empty() {
+                    index.remove(v);
+                }
+            }
         }
     }
 
     fn absorb_observation(&mut self, id: u64, obs: &PlaneObservation) {
-        let max_cells = self.config.max_cells_per_plane;
-        let voxel_m = self.config.index_voxel_m;
         let frames = self.frames;
         let Some(plane) = self.planes.get_mut(&id) else {
             return;
         };
         let m = Moments::of(&obs.points, &obs.weights);
         let n_points = obs.points.len() as f64;
-        let total = plane.weight + m.w;
-        if total > 0.0 {
-            let a = (m.w / total) as f32;
-            for (c, o) in plane.colour.iter_mut().zip(obs.colour) {
-                *c += (o - *c) * a;
-            }
-        }
+        blend_colour(&mut plane.colour, plane.weight, obs.colour, m.w);
         plane.moments.merge(&m);
-        plane.weight = total;
+        plane.weight += m.w;
         plane.votes[usize::from(obs.class.id() - 1)] += f64::from(obs.score) * n_points;
         plane.observations += 1;
         plane.last_seen = Sighting {
@@ -897,14 +956,7 @@ impl PlaneMap {
                 continue;
             }
             last_cell = Some(cell);
-            if plane.extent.len() >= max_cells && plane.extent.hits(cell) == 0 {
-                continue;
-            }
-            if plane.extent.add(cell, 1) {
-                let v = plane.extent.cell_centre(cell) / voxel_m;
-                let voxel = (v.x.floor() as i32, v.y.floor() as i32, v.z.floor() as i32);
-                Self::index_cell(&mut self.index, &mut plane.voxels, id, voxel);
-            }
+            Self::add_cell(&mut self.index, &self.config, plane, cell, 1);
         }
     }
 
@@ -918,8 +970,7 @@ impl PlaneMap {
         // it, orthogonal projection would shrink the extent: move the cells onto a fresh basis.
         let basis = *plane.extent.basis();
         if basis.normal().dot(plane.plane.normal) < REBASE_COS {
-            let origin =
-                basis.origin - plane.plane.normal * plane.plane.signed_distance(basis.origin);
+            let origin = plane.plane.project(basis.origin);
             let mut fresh = Extent::new(
                 PlaneBasis::new(plane.plane.normal, origin),
                 plane.extent.cell_m(),
@@ -937,28 +988,13 @@ impl PlaneMap {
         let Some(g) = self.planes.remove(&gone) else {
             return false;
         };
-        for v in &g.voxels {
-            if let Some(list) = self.index.get_mut(v) {
-                list.retain(|id| *id != gone);
-                if list.is_empty() {
-                    self.index.remove(v);
-                }
-            }
-        }
-        let voxel_m = self.config.index_voxel_m;
-        let max_cells = self.config.max_cells_per_plane;
+        Self::unindex(&mut self.index, gone, &g.voxels);
         let Some(k) = self.planes.get_mut(&keep) else {
             return g.confirmed;
         };
-        let total = k.weight + g.weight;
-        if total > 0.0 {
-            let a = (g.weight / total) as f32;
-            for (c, o) in k.colour.iter_mut().zip(g.colour) {
-                *c += (o - *c) * a;
-            }
-        }
+        blend_colour(&mut k.colour, k.weight, g.colour, g.weight);
         k.moments.merge(&g.moments);
-        k.weight = total;
+        k.weight += g.weight;
         for (v, o) in k.votes.iter_mut().zip(g.votes) {
             *v += o;
         }
@@ -970,6 +1006,9 @@ impl PlaneMap {
             k.last_seen = g.last_seen;
         }
         k.last_frame = k.last_frame.max(g.last_frame);
+        if k.confirmed && g.confirmed {
+            self.confirmed_len -= 1;
+        }
         k.confirmed |= g.confirmed;
         k.see_through_balance = k.see_through_balance.min(g.see_through_balance);
         k.view_span_m = k
@@ -977,16 +1016,8 @@ impl PlaneMap {
             .max(g.view_span_m + k.first_camera.distance(g.first_camera));
         Self::refit(k);
         for (cell, hits) in g.extent.cells() {
-            let x = g.extent.cell_centre(cell);
-            let c = k.extent.cell_of(x);
-            if k.extent.len() >= max_cells && k.extent.hits(c) == 0 {
-                continue;
-            }
-            if k.extent.add(c, hits) {
-                let v = k.extent.cell_centre(c) / voxel_m;
-                let voxel = (v.x.floor() as i32, v.y.floor() as i32, v.z.floor() as i32);
-                Self::index_cell(&mut self.index, &mut k.voxels, keep, voxel);
-            }
+            let c = k.extent.cell_of(g.extent.cell_centre(cell));
+            Self::add_cell(&mut self.index, &self.config, k, c, hits);
         }
         g.confirmed
     }
@@ -1020,8 +1051,7 @@ impl PlaneMap {
 
 impl GlobalPlane {
     fn point_3d_of_cell(&self, c: extent::Cell) -> DVec3 {
-        let x = self.extent.cell_centre(c);
-        x - self.plane.normal * self.plane.signed_distance(x)
+        self.plane.project(self.extent.cell_centre(c))
     }
 }
 
@@ -1136,6 +1166,7 @@ mod tests {
         }
         assert_eq!(map.len(), 3);
         assert_eq!(map.confirmed().count(), 3);
+        assert_eq!(map.confirmed_len(), 3);
     }
 
     #[test]
@@ -1173,6 +1204,7 @@ mod tests {
             out.events
         );
         assert_eq!(map.len(), 1);
+        assert_eq!(map.confirmed_len(), 1, "two confirmed planes became one");
         let p = map.get(1).unwrap();
         assert_eq!(p.observations, 7);
         let area = p.shape(map.config()).area_m2();
@@ -1243,6 +1275,7 @@ mod tests {
             assert_eq!(events, expected, "measured depth {measured} m");
             assert_eq!(map.is_empty(), removed);
             assert_eq!(map.index.is_empty(), removed);
+            assert_eq!(map.confirmed_len(), usize::from(!removed));
         }
     }
 
@@ -1303,10 +1336,10 @@ mod tests {
             map.integrate(&[o]);
         }
         let s = map.get(1).unwrap().snapshot(map.config());
-        assert_eq!(s.class, PlaneClass::Wall);
-        assert_eq!(s.polygons.len(), 1);
-        assert_eq!(s.polygons[0].outer.len(), 4);
-        for v in &s.polygons[0].outer {
+        assert_eq!(s.record.class, PlaneClass::Wall);
+        assert_eq!(s.record.polygons.len(), 1);
+        assert_eq!(s.record.polygons[0].outer.len(), 4);
+        for v in &s.record.polygons[0].outer {
             assert!((v[1] - 2.0).abs() < 1e-6, "vertex on the plane: {v:?}");
         }
         assert!(!s.mesh.triangles.is_empty());

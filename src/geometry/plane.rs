@@ -137,6 +137,11 @@ impl WorldPlane {
         self.normal.dot(x) + self.offset
     }
 
+    /// The orthogonal projection of a point onto the plane.
+    pub fn project(&self, x: DVec3) -> DVec3 {
+        x - self.normal * self.signed_distance(x)
+    }
+
     /// The same plane with the normal flipped (`−n, −d`).
     pub fn flipped(&self) -> Self {
         Self {
