@@ -3,8 +3,7 @@
 //! Only confirmed planes are exported. Files are written through a temporary file and a rename, so a
 //! reader (or a second Ctrl-C) never sees half a file.
 
-use crate::classes::PlaneClass;
-use crate::fusion::{PlaneMap, PlaneSnapshot, Polygon3, Sighting};
+use crate::fusion::{PlaneMap, PlaneRecord, PlaneSnapshot};
 use serde::{Deserialize, Serialize};
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -44,54 +43,6 @@ pub struct MapDocument {
     pub planes: Vec<PlaneRecord>,
 }
 
-/// One plane of `map.json`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct PlaneRecord {
-    /// Stable id.
-    pub id: u64,
-    /// Semantic class (by vote).
-    pub class: PlaneClass,
-    /// Mean observed colour.
-    pub colour: [u8; 3],
-    /// Plane equation `normalᵀX + offset = 0` (world frame, metres; normal towards the cameras).
-    pub normal: [f64; 3],
-    /// Offset, m.
-    pub offset: f64,
-    /// Standard error of the offset, m.
-    pub offset_sigma_m: f64,
-    /// Standard error of the normal, degrees.
-    pub normal_sigma_deg: f64,
-    /// Area of the observed extent, m².
-    pub area_m2: f64,
-    /// Per-frame observations fused.
-    pub observations: u32,
-    /// First sighting.
-    pub first_seen: Sighting,
-    /// Last sighting.
-    pub last_seen: Sighting,
-    /// Boundary: outer rings with holes.
-    pub polygons: Vec<Polygon3>,
-}
-
-impl From<&PlaneSnapshot> for PlaneRecord {
-    fn from(s: &PlaneSnapshot) -> Self {
-        Self {
-            id: s.id,
-            class: s.class,
-            colour: s.colour,
-            normal: s.normal,
-            offset: s.offset,
-            offset_sigma_m: s.offset_sigma_m,
-            normal_sigma_deg: s.normal_sigma_deg,
-            area_m2: s.area_m2,
-            observations: s.observations,
-            first_seen: s.first_seen,
-            last_seen: s.last_seen,
-            polygons: s.polygons.clone(),
-        }
-    }
-}
-
 /// Snapshots of the confirmed planes, by id.
 pub fn confirmed_snapshots(map: &PlaneMap) -> Vec<PlaneSnapshot> {
     map.confirmed().map(|p| p.snapshot(map.config())).collect()
@@ -103,7 +54,7 @@ pub fn map_document(map: &PlaneMap, planes: &[PlaneSnapshot]) -> MapDocument {
         format: MAP_FORMAT.into(),
         version: 1,
         frames: map.frames(),
-        planes: planes.iter().map(PlaneRecord::from).collect(),
+        planes: planes.iter().map(|p| p.record.clone()).collect(),
     }
 }
 
@@ -141,8 +92,8 @@ pub fn ply_bytes(planes: &[PlaneSnapshot]) -> Vec<u8> {
     );
     out.extend_from_slice(header.as_bytes());
     for p in planes {
-        let colour = p.class.colour();
-        let id = u32::try_from(p.id).unwrap_or(u32::MAX);
+        let colour = p.record.class.colour();
+        let id = u32::try_from(p.record.id).unwrap_or(u32::MAX);
         for v in &p.mesh.vertices {
             for c in v {
                 out.extend_from_slice(&c.to_le_bytes());
@@ -189,6 +140,7 @@ pub fn write(path: &Path, map: &PlaneMap) -> Result<(), ExportError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::classes::PlaneClass;
     use crate::fusion::{FusionConfig, PlaneObservation};
     use crate::geometry::WorldPlane;
     use glam::DVec3;

@@ -90,16 +90,26 @@ impl RerunSink {
 
     fn log_plane_classes(&self, frame: &PosedFrame, rec: &Reconstruction) -> Result<(), String> {
         let (w, h) = frame.size();
-        let mut ids = vec![0u8; w as usize * h as usize];
-        // Lowest score first, so the best plane wins where masks overlap.
+        // Class per detector-grid pixel, lowest score first so the best plane wins where masks
+        // overlap; then one nearest-neighbour pass to full resolution (the mapping of
+        // `reconstruct::full_res_mask`). No plane: an empty image, so the last one does not linger.
+        let (gw, gh) = rec.planes.first().map_or((1, 1), |p| p.mask.size());
+        let mut grid = vec![0u8; gw as usize * gh as usize];
         for plane in rec.planes.iter().rev() {
-            let mask = crate::reconstruct::full_res_mask(&plane.mask, rec.scale, w, h);
-            for (id, m) in ids.iter_mut().zip(mask) {
-                if m {
-                    *id = plane.class.id();
+            for (g, m) in grid.iter_mut().zip(plane.mask.as_slice()) {
+                if *m {
+                    *g = plane.class.id();
                 }
             }
         }
+        let scale = rec.scale.max(1);
+        let ids: Vec<u8> = (0..h)
+            .flat_map(|y| (0..w).map(move |x| (x, y)))
+            .map(|(x, y)| {
+                let (gx, gy) = ((x / scale).min(gw - 1), (y / scale).min(gh - 1));
+                grid[(gy * gw + gx) as usize]
+            })
+            .collect();
         let format = rerun::ImageFormat::segmentation([w, h], rerun::ChannelDatatype::U8);
         self.rec
             .log(
@@ -111,14 +121,15 @@ impl RerunSink {
 
     fn log_map(&self, update: &MapUpdate) -> Result<(), String> {
         for plane in &update.planes {
-            let entity = format!("{}/{}", paths::MAP_PLANES, plane.id);
-            let [r, g, b] = plane.class.colour();
+            let entity = format!("{}/{}", paths::MAP_PLANES, plane.record.id);
+            let [r, g, b] = plane.record.class.colour();
             let colour = rerun::Color::from_rgb(r, g, b);
             let mesh = rerun::Mesh3D::new(plane.mesh.vertices.iter().copied())
                 .with_triangle_indices(plane.mesh.triangles.iter().copied())
                 .with_vertex_colors(std::iter::repeat_n(colour, plane.mesh.vertices.len()));
             self.rec.log(entity.as_str(), &mesh).map_err(err)?;
             let rings: Vec<Vec<[f32; 3]>> = plane
+                .record
                 .polygons
                 .iter()
                 .flat_map(|p| std::iter::once(&p.outer).chain(&p.holes))
@@ -145,9 +156,9 @@ impl RerunSink {
                     let what = update
                         .planes
                         .iter()
-                        .find(|p| p.id == id)
+                        .find(|p| p.record.id == id)
                         .map_or_else(String::new, |p| {
-                            format!(" ({}, {:.2} m²)", p.class.name(), p.area_m2)
+                            format!(" ({}, {:.2} m²)", p.record.class.name(), p.record.area_m2)
                         });
                     (format!("added plane {id}{what}"), None, "INFO")
                 }
