@@ -238,22 +238,12 @@ impl PointGrid {
     }
 }
 
+/// A confirmed fused plane as the metrics see it: its plane, its occupied region and that
+/// region's area (used for every pair).
 struct Fused {
-    normal: DVec3,
     plane: crate::geometry::WorldPlane,
     shape: Shape,
-    extent_basis: PlaneBasis,
-    cell_m: f64,
     area_m2: f64,
-    cells: std::collections::HashSet<(i32, i32)>,
-}
-
-impl Fused {
-    fn contains(&self, x: DVec3) -> bool {
-        let p = self.extent_basis.to_2d(x) / self.cell_m;
-        self.cells
-            .contains(&(p.x.floor() as i32, p.y.floor() as i32))
-    }
 }
 
 struct PairScore {
@@ -266,7 +256,7 @@ struct PairScore {
 fn score_pair(g: &GtSampled, f: &Fused) -> Option<PairScore> {
     let angle_deg = g
         .normal
-        .dot(f.normal)
+        .dot(f.plane.normal)
         .abs()
         .clamp(0.0, 1.0)
         .acos()
@@ -285,7 +275,7 @@ fn score_pair(g: &GtSampled, f: &Fused) -> Option<PairScore> {
     for (p, seen) in g.points.iter().zip(&g.observed) {
         n_obs += usize::from(*seen);
         if let Some(q) = to_fused(*p)
-            && f.contains(q)
+            && f.shape.contains_point(q)
         {
             inter += 1;
             inter_obs += usize::from(*seen);
@@ -299,11 +289,7 @@ fn score_pair(g: &GtSampled, f: &Fused) -> Option<PairScore> {
     // Offset: mean distance of the fused cells over the GT polygon to the GT plane.
     let (mut sum, mut n) = (0.0, 0usize);
     for c in f.shape.occupied() {
-        let x = f.extent_basis.to_3d(DVec2::new(
-            (f64::from(c.0) + 0.5) * f.cell_m,
-            (f64::from(c.1) + 0.5) * f.cell_m,
-        ));
-        let x = x - f.plane.normal * f.plane.signed_distance(x);
+        let x = f.plane.project(f.shape.point_in_cell(c, 0.5, 0.5));
         if crate::fusion::extent::point_in_ring(g.basis.to_2d(x), &g.ring) {
             sum += (x - g.basis.origin).dot(g.normal).abs();
             n += 1;
@@ -336,12 +322,8 @@ pub fn evaluate_map(gt: &MapGroundTruth, map: &PlaneMap) -> MapReport {
         .map(|p| {
             let shape = p.shape(config);
             Fused {
-                normal: p.plane.normal,
                 plane: p.plane,
                 area_m2: shape.area_m2(),
-                cells: shape.occupied().collect(),
-                extent_basis: *p.extent.basis(),
-                cell_m: p.extent.cell_m(),
                 shape,
             }
         })
@@ -374,11 +356,7 @@ pub fn evaluate_map(gt: &MapGroundTruth, map: &PlaneMap) -> MapReport {
     for f in &fused {
         for c in f.shape.occupied() {
             for (a, b) in [(0.25, 0.25), (0.75, 0.25), (0.25, 0.75), (0.75, 0.75)] {
-                let x = f.extent_basis.to_3d(DVec2::new(
-                    (f64::from(c.0) + a) * f.cell_m,
-                    (f64::from(c.1) + b) * f.cell_m,
-                ));
-                fused_points.push(x - f.plane.normal * f.plane.signed_distance(x));
+                fused_points.push(f.plane.project(f.shape.point_in_cell(c, a, b)));
             }
         }
     }

@@ -247,17 +247,7 @@ pub fn evaluate(
                     detect_ms += t0.elapsed().as_secs_f64() * 1e3;
                     if with_map {
                         let t1 = std::time::Instant::now();
-                        map.integrate(&crate::fusion::observe(
-                            &target,
-                            &rec,
-                            &out.depth,
-                            &observe_config,
-                        ));
-                        map.check_visibility(&crate::fusion::DepthView {
-                            world_from_cam: &target.world_from_cam,
-                            intrinsics: &target.intrinsics,
-                            depth: &out.depth,
-                        });
+                        map.fuse_frame(&target, &rec, &out.depth, &observe_config);
                         fuse_ms += t1.elapsed().as_secs_f64() * 1e3;
                     }
                     if let Some(gt_depth) = &target.depth {

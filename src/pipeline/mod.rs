@@ -475,16 +475,8 @@ impl Pipeline {
                 let mut trace = item.trace;
                 let inputs = item.reconstruction.as_ref().zip(item.mvs.as_ref());
                 let update = inputs.map(|(rec, mvs)| {
-                    let obs = crate::fusion::observe(&item.frame, rec, &mvs.depth, &observe_config);
-                    let mut outcome = map.integrate(&obs);
-                    outcome
-                        .events
-                        .extend(map.check_visibility(&crate::fusion::DepthView {
-                            world_from_cam: &item.frame.world_from_cam,
-                            intrinsics: &item.frame.intrinsics,
-                            depth: &mvs.depth,
-                        }));
-                    stats.observations += obs.len() as u64;
+                    let outcome = map.fuse_frame(&item.frame, rec, &mvs.depth, &observe_config);
+                    stats.observations += outcome.observations as u64;
                     for e in &outcome.events {
                         match e {
                             MapEvent::Added { .. } => stats.added += 1,
@@ -500,12 +492,12 @@ impl Pipeline {
                         .filter(|p| p.confirmed)
                         .map(|p| p.snapshot(map.config()))
                         .collect();
-                    let confirmed = map.confirmed().count();
+                    let confirmed = map.confirmed_len();
                     trace.fuse_end = Some(Instant::now());
                     MapUpdate {
                         events: outcome.events,
                         planes,
-                        observations: obs.len(),
+                        observations: outcome.observations,
                         confirmed,
                         tentative: map.len() - confirmed,
                     }
@@ -524,7 +516,7 @@ impl Pipeline {
                     break;
                 }
             }
-            stats.confirmed = map.confirmed().count();
+            stats.confirmed = map.confirmed_len();
             stats.tentative = map.len() - stats.confirmed;
             if let Ok(mut slot) = map_out.lock() {
                 *slot = Some((map, stats));
