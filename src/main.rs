@@ -306,7 +306,7 @@ fn export_map(map: &planemvs::fusion::PlaneMap, pipe: &PipeArgs) -> usize {
                 if !pipe.json {
                     eprintln!(
                         "exported {} planes to {}",
-                        map.confirmed().count(),
+                        map.confirmed_len(),
                         path.display()
                     );
                 }
@@ -700,12 +700,11 @@ fn publish_frames(
 ) -> Result<(u64, u64)> {
     let mut cache: Vec<planemvs::PosedFrame> = Vec::new();
     let mut failed = 0;
-    let (mut sent, mut next_id, mut offset_ns) = (0u64, 0u64, 0i64);
-    let period = dataset::NOMINAL_FRAME_PERIOD_NS;
+    let mut sent = 0u64;
+    let mut renumber = Renumber::default();
     let mut pacer = ingest::Pacer::new(rate);
     for rep in 0..repeat.max(1) {
         let count = if rep == 0 { source.len() } else { cache.len() };
-        let mut last_ts = 0;
         for i in 0..count {
             if STOP.load(Ordering::Relaxed) {
                 return Ok((sent, failed));
@@ -728,17 +727,37 @@ fn publish_frames(
                 cache[i].clone()
             };
             let mut frame = frame;
-            last_ts = frame.timestamp_ns;
-            frame.id = next_id;
-            frame.timestamp_ns += offset_ns;
-            next_id += 1;
+            renumber.apply(&mut frame);
             pacer.wait(frame.timestamp_ns);
             publisher.publish(&frame)?;
             sent += 1;
         }
-        offset_ns += last_ts + period;
+        renumber.end_pass();
     }
     Ok((sent, failed))
+}
+
+/// Renumbers the frames of a recording published several times: ids continue across passes and
+/// each pass's timestamps follow the previous pass's last frame by one nominal frame period.
+#[derive(Default)]
+struct Renumber {
+    next_id: u64,
+    offset_ns: i64,
+    last_ts: i64,
+}
+
+impl Renumber {
+    fn apply(&mut self, frame: &mut planemvs::PosedFrame) {
+        self.last_ts = frame.timestamp_ns;
+        frame.id = self.next_id;
+        frame.timestamp_ns += self.offset_ns;
+        self.next_id += 1;
+    }
+
+    fn end_pass(&mut self) {
+        self.offset_ns += self.last_ts + dataset::NOMINAL_FRAME_PERIOD_NS;
+        self.last_ts = 0;
+    }
 }
 
 fn bench(
@@ -776,22 +795,20 @@ fn bench(
             let mut publisher = FramePublisher::create(&publisher_service, delivery)?;
             publisher.wait_for_subscriber(Duration::from_secs(30))?;
             let mut pacer = ingest::Pacer::new(rate);
-            let (mut sent, mut next_id, mut offset) = (0u64, 0u64, 0i64);
+            let mut sent = 0u64;
+            let mut renumber = Renumber::default();
             for _ in 0..repeat.max(1) {
                 for f in &frames {
                     if STOP.load(Ordering::Relaxed) {
                         break;
                     }
                     let mut f = f.clone();
-                    f.id = next_id;
-                    f.timestamp_ns += offset;
-                    next_id += 1;
+                    renumber.apply(&mut f);
                     pacer.wait(f.timestamp_ns);
                     publisher.publish(&f)?;
                     sent += 1;
                 }
-                offset +=
-                    frames.last().map_or(0, |f| f.timestamp_ns) + dataset::NOMINAL_FRAME_PERIOD_NS;
+                renumber.end_pass();
             }
             publisher.finish(Duration::from_secs(60))?;
             Ok((sent, 0))
