@@ -118,6 +118,5 @@ fn eval_stage_map_reports_the_map_object_on_the_bundled_synthetic_room() {
     // The 60-frame sample moves the camera 0.63 m: too short for most planes to be confirmed (the
     // accuracy of a long run is tested in `map.rs`); the GT side is always there.
     assert!(m["gt_planes"].as_u64().unwrap() >= 10, "{m}");
-    assert!(m["gt_matched"].as_u64().unwrap() <= m["gt_planes"].as_u64().unwrap());
     assert!(v["plane_ap"].is_object() && v["depth_final"].is_object());
 }

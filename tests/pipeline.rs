@@ -82,6 +82,7 @@ fn lossless_pipeline_processes_every_frame_that_has_a_source_in_order() {
     assert!(stats.map.observations > 0, "{stats:?}");
     assert_eq!(map.frames(), stats.frames_processed);
     assert_eq!(map.confirmed().count(), stats.map.confirmed);
+    assert_eq!(map.confirmed_len(), stats.map.confirmed);
 }
 
 #[test]
