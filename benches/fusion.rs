@@ -44,22 +44,24 @@ fn patch(
     }
 }
 
+/// The six faces of an axis-aligned room, as normals.
+const AXES: [DVec3; 6] = [
+    DVec3::X,
+    DVec3::NEG_X,
+    DVec3::Y,
+    DVec3::NEG_Y,
+    DVec3::Z,
+    DVec3::NEG_Z,
+];
+
 /// A map of `planes` confirmed 2 m planes: rooms of 6 planes side by side, 10 m apart.
 fn map_with(planes: usize) -> PlaneMap {
     let mut map = PlaneMap::new(FusionConfig::default());
     assert!(FusionConfig::default().confirm_observations <= 6);
-    let normals = [
-        DVec3::X,
-        DVec3::NEG_X,
-        DVec3::Y,
-        DVec3::NEG_Y,
-        DVec3::Z,
-        DVec3::NEG_Z,
-    ];
     let obs: Vec<PlaneObservation> = (0..planes)
         .map(|k| {
             let room = (k / 6) as f64;
-            let n = normals[k % 6];
+            let n = AXES[k % 6];
             let centre = DVec3::new(room * 10.0, 0.0, 0.0) - n * 2.0;
             patch(0, n, centre, 2.0, DVec3::new(room * 10.0, 0.0, 0.0))
         })
@@ -84,17 +86,9 @@ fn fusion(c: &mut Criterion) {
     let mut group = c.benchmark_group("fusion");
     // One frame: 15 observations of 1 m² (1600 points each, ≈ a 160×120 detector grid) in room 0,
     // on its walls and floor, plus a few new surfaces.
-    let normals = [
-        DVec3::X,
-        DVec3::NEG_X,
-        DVec3::Y,
-        DVec3::NEG_Y,
-        DVec3::Z,
-        DVec3::NEG_Z,
-    ];
     let frame: Vec<PlaneObservation> = (0..15)
         .map(|k| {
-            let n = normals[k % 6];
+            let n = AXES[k % 6];
             let shift = (k / 6) as f64 * 0.4;
             let centre = -n * 2.0 + n.cross(DVec3::new(0.3, 0.5, 0.7)).normalize_or_zero() * shift;
             patch(10, n, centre, 1.0, DVec3::ZERO)
