@@ -182,12 +182,14 @@ fn plane_errors(
     let k = t.intrinsics;
     let mut result = Vec::new();
     for (id, truth) in visible {
-        // Pixels of this plane at full resolution, subsampled.
+        // Pixels of this plane, one per working-resolution pixel.
+        let scale = k.width / out.planes_work.width();
         let mut ps: Vec<(u32, u32, glam::Vec3)> = Vec::new();
-        for y in (0..k.height).step_by(4) {
-            for x in (0..k.width).step_by(4) {
+        for y in (0..k.height).step_by(scale as usize) {
+            for x in (0..k.width).step_by(scale as usize) {
+                let work = out.planes_work.get(x / scale, y / scale);
                 if *gt.instances.get(x, y) == id {
-                    ps.push((x, y, glam::Vec3::from_array(*out.planes.get(x, y))));
+                    ps.push((x, y, glam::Vec3::from_array(*work)));
                 }
             }
         }

@@ -217,28 +217,28 @@ pub fn cost_curves(
     let mut data = vec![INVALID_COST; w * h * l];
     data.par_chunks_mut(w * l).enumerate().for_each(|(v, row)| {
         let zt = target.descriptor.row(v as u32);
-        // Per-source costs of one pixel along all levels (∞ = not in view).
+        // Per-source costs of one pixel along all levels (∞ = not in view), and the combination's
+        // per-level scratch; loops run over levels innermost so they vectorise.
         let mut per_source = vec![f32::INFINITY; sources.len() * l];
+        let (mut best, mut acc, mut count) = (vec![0.0f32; l], vec![0.0f32; l], vec![0.0f32; l]);
         for u in 0..w {
             let x = Vec3::new(u as f32, v as f32, 1.0);
-            let z = zt[u];
-            for (i, src) in sources.iter().enumerate() {
+            for (src, costs) in sources.iter().zip(per_source.chunks_exact_mut(l)) {
                 sweep_pixel(
                     src,
                     src.a * x + src.b * levels.min,
                     src.b * levels.step,
-                    z,
-                    &mut per_source[i * l..(i + 1) * l],
+                    zt[u],
+                    costs,
                 );
             }
-            let out = &mut row[u * l..(u + 1) * l];
-            for (lv, o) in out.iter_mut().enumerate() {
-                let mut costs = [f32::INFINITY; MAX_SOURCES];
-                for i in 0..sources.len() {
-                    costs[i] = per_source[i * l + lv];
-                }
-                *o = combine(&costs[..sources.len()]);
-            }
+            combine_levels(
+                &per_source,
+                &mut best,
+                &mut acc,
+                &mut count,
+                &mut row[u * l..(u + 1) * l],
+            );
         }
     });
     CostCurves {
@@ -250,8 +250,14 @@ pub fn cost_curves(
     }
 }
 
+/// Levels processed together by [`sweep_pixel`]: one AVX register of positions.
+const SWEEP_CHUNK: usize = 8;
+
 /// One target pixel against one source along the levels: `y = base + ℓ·step_vec`, the source
-/// descriptor sampled bilinearly at `(y₀, y₁)/y₂` (strictly inside the image), truncated |Δz|.
+/// descriptor sampled bilinearly at `(y₀, y₁)/y₂` (strictly inside the image), truncated |Δz|, ∞ out
+/// of view. Per chunk of levels the positions, in-view masks and indices are computed in a loop of
+/// fixed length that vectorises (out-of-view samples read a clamped in-bounds position and are
+/// discarded, since the view border is data-dependent), then the samples are read.
 #[inline]
 fn sweep_pixel(src: &SourceWarp, base: Vec3, step_vec: Vec3, z: f32, out: &mut [f32]) {
     let d = src.features.descriptor.as_slice();
@@ -260,23 +266,80 @@ fn sweep_pixel(src: &SourceWarp, base: Vec3, step_vec: Vec3, z: f32, out: &mut [
         src.features.descriptor.height() as usize,
     );
     let (wm1, hm1) = ((w - 1) as f32, (h - 1) as f32);
-    let mut y = base;
-    for o in out.iter_mut() {
-        *o = f32::INFINITY;
-        if y.z > 1e-6 {
+    for (c, chunk) in out.chunks_mut(SWEEP_CHUNK).enumerate() {
+        let mut index = [0usize; SWEEP_CHUNK];
+        let mut frac = [(0.0f32, 0.0f32); SWEEP_CHUNK];
+        let mut inside = [false; SWEEP_CHUNK];
+        for k in 0..SWEEP_CHUNK {
+            let y = base + step_vec * (c * SWEEP_CHUNK + k) as f32;
             let inv = 1.0 / y.z;
             let (xs, ys) = (y.x * inv, y.y * inv);
-            if xs >= 0.0 && ys >= 0.0 && xs < wm1 && ys < hm1 {
-                let (x0, y0) = (xs as usize, ys as usize);
-                let (fx, fy) = (xs - x0 as f32, ys - y0 as f32);
-                let i = y0 * w + x0;
-                let (r0, r1) = (&d[i..i + 2], &d[i + w..i + w + 2]);
-                let top = r0[0] + fx * (r0[1] - r0[0]);
-                let bottom = r1[0] + fx * (r1[1] - r1[0]);
-                *o = (z - (top + fy * (bottom - top))).abs().min(TRUNCATION);
-            }
+            let seen = y.z > 1e-6 && xs >= 0.0 && ys >= 0.0 && xs < wm1 && ys < hm1;
+            let (xs, ys) = if seen { (xs, ys) } else { (0.0, 0.0) };
+            let (x0, y0) = (xs as i32, ys as i32);
+            frac[k] = (xs - x0 as f32, ys - y0 as f32);
+            index[k] = (y0 as usize) * w + x0 as usize;
+            inside[k] = seen;
         }
-        y += step_vec;
+        for (k, o) in chunk.iter_mut().enumerate() {
+            let (i, (fx, fy)) = (index[k], frac[k]);
+            let (r0, r1) = (&d[i..i + 2], &d[i + w..i + w + 2]);
+            let top = r0[0] + fx * (r0[1] - r0[0]);
+            let bottom = r1[0] + fx * (r1[1] - r1[0]);
+            let cost = (z - (top + fy * (bottom - top))).abs().min(TRUNCATION);
+            *o = if inside[k] { cost } else { f32::INFINITY };
+        }
+    }
+}
+
+/// The truncated |Δz| of one sample at the homogeneous source position `y`, ∞ out of view (the
+/// single-sample form of [`sweep_pixel`]).
+#[inline]
+fn sample_cost(src: &SourceWarp, y: Vec3, z: f32) -> f32 {
+    if y.z <= 1e-6 {
+        return f32::INFINITY;
+    }
+    let d = &src.features.descriptor;
+    let (wm1, hm1) = ((d.width() - 1) as f32, (d.height() - 1) as f32);
+    let (xs, ys) = (y.x / y.z, y.y / y.z);
+    if !(xs >= 0.0 && ys >= 0.0 && xs < wm1 && ys < hm1) {
+        return f32::INFINITY;
+    }
+    bilinear(d, xs, ys).map_or(f32::INFINITY, |zs| (z - zs).abs().min(TRUNCATION))
+}
+
+/// [`combine`] level by level: `per_source` holds each source's curve (`[source][level]`, ∞ = not in
+/// view); `best`, `acc` and `count` are scratch of one curve's length.
+#[inline]
+fn combine_levels(
+    per_source: &[f32],
+    best: &mut [f32],
+    acc: &mut [f32],
+    count: &mut [f32],
+    out: &mut [f32],
+) {
+    let l = out.len();
+    best.fill(f32::INFINITY);
+    acc.fill(0.0);
+    count.fill(0.0);
+    for costs in per_source.chunks_exact(l) {
+        for (b, &c) in best.iter_mut().zip(costs) {
+            *b = b.min(c);
+        }
+    }
+    for costs in per_source.chunks_exact(l) {
+        for (((a, n), &b), &c) in acc.iter_mut().zip(count.iter_mut()).zip(&*best).zip(costs) {
+            let seen = c < f32::INFINITY;
+            *a += if seen {
+                c.min(b + SOURCE_OCCLUSION_MARGIN)
+            } else {
+                0.0
+            };
+            *n += if seen { 1.0 } else { 0.0 };
+        }
+    }
+    for ((o, &a), &n) in out.iter_mut().zip(&*acc).zip(&*count) {
+        *o = if n > 0.0 { a / n } else { INVALID_COST };
     }
 }
 
@@ -290,9 +353,7 @@ pub fn pixel_cost(target: &FrameFeatures, sources: &[SourceWarp], index: usize, 
     let x = Vec3::new(u, v, 1.0);
     let mut costs = [f32::INFINITY; MAX_SOURCES];
     for (c, src) in costs.iter_mut().zip(sources) {
-        let mut out = [f32::INFINITY];
-        sweep_pixel(src, src.a * x + src.b * s, Vec3::ZERO, z, &mut out);
-        *c = out[0];
+        *c = sample_cost(src, src.a * x + src.b * s, z);
     }
     combine(&costs[..sources.len().min(MAX_SOURCES)])
 }
@@ -356,5 +417,21 @@ mod tests {
         assert!((combine(&[0.2, 0.3]) - 0.25).abs() < 1e-6);
         assert_eq!(combine(&[f32::INFINITY, 0.7]), 0.7);
         assert_eq!(combine(&[f32::INFINITY]), INVALID_COST);
+    }
+
+    #[test]
+    fn level_wise_combination_matches_the_scalar_one() {
+        let inf = f32::INFINITY;
+        // Two sources over four levels: both seen, one occluded, one unseen, none seen.
+        let per_source = [0.1, 0.2, inf, inf, 1.4, 0.3, 0.7, inf];
+        let (mut best, mut acc, mut count, mut out) = ([0.0; 4], [0.0; 4], [0.0; 4], [0.0; 4]);
+        combine_levels(&per_source, &mut best, &mut acc, &mut count, &mut out);
+        for lv in 0..4 {
+            assert_eq!(
+                out[lv],
+                combine(&[per_source[lv], per_source[4 + lv]]),
+                "level {lv}"
+            );
+        }
     }
 }

@@ -14,7 +14,7 @@
 //!    a local least-squares orientation fit, so depth is not quantised by the 8-per-axis grid or the
 //!    level spacing (optional residual-sweep stages, off by default) ([`refine`]).
 //! 5. **upsampling** — image-guided joint bilateral upsampling of the planes to full resolution and
-//!    the pixel-planar depth `D = −1/(pᵀK⁻¹x̃)` ([`upsample`]).
+//!    the pixel-planar depth `D = −1/(pᵀK⁻¹x̃)`, in one pass ([`upsample`]).
 //!
 //! The [`Matcher`] trait is the seam for other backends (the paper's learned network later): it
 //! takes a target and its sources and returns an [`MvsOutput`].
@@ -246,10 +246,6 @@ pub struct MvsOutput {
     pub planes_work: Raster<[f32; 3]>,
     /// Per-pixel confidence in [0, 1] at working resolution.
     pub confidence_work: Raster<f32>,
-    /// Per-pixel planes at full resolution.
-    pub planes: Raster<[f32; 3]>,
-    /// Per-pixel confidence at full resolution.
-    pub confidence: Raster<f32>,
     /// Pixel-planar depth at full resolution, metres, 0 = invalid.
     pub depth: DepthMap,
     /// Step timings.
@@ -429,16 +425,15 @@ impl Matcher for SweepMatcher {
 
         // 5. Upsampling to full resolution and pixel-planar depth.
         let t = Instant::now();
-        let grey_full = features::grey_full(target);
-        let (planes_full, confidence_full) = upsample::upsample_planes(
+        let depth = upsample::upsample_depth(
             &planes,
             init_conf.as_slice(),
             &tf.grey,
-            &grey_full,
+            &target.rgb,
+            &target.intrinsics,
             cfg.work_scale,
             cfg.upsample_sigma_r,
         );
-        let depth = upsample::depth_from_planes(&planes_full, &target.intrinsics);
         timings.upsampling_ms = ms_since(t);
         timings.total_ms = ms_since(start);
 
@@ -449,8 +444,6 @@ impl Matcher for SweepMatcher {
             planes_work: Raster::from_vec(ww, wh, planes.iter().map(|p| p.to_array()).collect())
                 .expect("planes sized like the working grid"),
             confidence_work: init_conf,
-            planes: planes_full,
-            confidence: confidence_full,
             depth,
             timings,
         })

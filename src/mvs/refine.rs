@@ -233,6 +233,8 @@ fn fit_local_planes(
     let (w, h) = (guide.width() as i32, guide.height() as i32);
     let g = guide.as_slice();
     let inv: Vec<f32> = planes.iter().zip(rays).map(|(p, r)| -p.dot(*r)).collect();
+    // Edge-aware weights by |Δgrey| in whole grey levels: no exp per tap.
+    let weight_lut: [f32; 256] = std::array::from_fn(|d| (-(d as f32) / gamma).exp());
     let fitted: Vec<Vec3> = (0..planes.len())
         .into_par_iter()
         .map(|i| {
@@ -254,7 +256,7 @@ fn fit_local_planes(
                     if s <= 0.0 || (s - s0).abs() > FIT_DEPTH_GATE * s0 {
                         continue;
                     }
-                    let wt = (-(g[j] - g[i]).abs() / gamma).exp();
+                    let wt = weight_lut[((g[j] - g[i]).abs() as usize).min(255)];
                     let r = rays[j];
                     let ra = r.to_array();
                     for (row, ar) in a.iter_mut().zip(ra) {

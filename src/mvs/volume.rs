@@ -220,6 +220,18 @@ impl Default for Softmin {
 /// Relative weights below e⁻²⁰ are skipped (the best only decreases, so they never matter).
 const SOFTMIN_CUTOFF: f32 = 20.0;
 
+/// `eˣ` for x in [−[`SOFTMIN_CUTOFF`], 0] to a relative error below 5·10⁻⁶, branch-free so that a
+/// loop over lanes vectorises (the library `exp` is a call per value): `eˣ = 2ⁿ·2ᶠ` with n the
+/// nearest integer to x·log₂e, |f| ≤ ½ and 2ᶠ by its degree-5 Taylor polynomial.
+#[inline(always)]
+pub fn exp_approx(x: f32) -> f32 {
+    let t = x.max(-87.0) * std::f32::consts::LOG2_E;
+    let n = (t + 0.5).floor();
+    let f = (t - n) * std::f32::consts::LN_2;
+    let poly = 1.0 + f * (1.0 + f * (0.5 + f * (1.0 / 6.0 + f * (1.0 / 24.0 + f * (1.0 / 120.0)))));
+    poly * f32::from_bits(((n as i32 + 127) as u32) << 23)
+}
+
 impl Softmin {
     #[inline]
     fn rescale(&mut self, new_best: f32, temperature: f32) {
@@ -235,20 +247,43 @@ impl Softmin {
     /// Adds hypothesis `p` with cost `c`.
     #[inline]
     pub fn push(&mut self, c: f32, p: Vec3, temperature: f32) {
-        if !c.is_finite() {
+        self.push_block(&[c], &[p], temperature);
+    }
+
+    /// Adds a block of hypotheses `planes[j]` with costs `costs[j]` (at most [`LANES`]): one rescale
+    /// per block and the weights as one vectorisable loop of [`exp_approx`], which is most of what
+    /// the coarse volume costs besides the filter.
+    #[inline]
+    pub fn push_block(&mut self, costs: &[f32], planes: &[Vec3], temperature: f32) {
+        let n = costs.len().min(planes.len()).min(LANES);
+        let block_best = costs[..n]
+            .iter()
+            .filter(|c| c.is_finite())
+            .fold(f32::INFINITY, |m, &c| m.min(c));
+        if !block_best.is_finite() {
             return;
         }
-        if c < self.best {
-            self.rescale(c, temperature);
+        if block_best < self.best {
+            self.rescale(block_best, temperature);
         }
-        let e = (self.best - c) / temperature;
-        if e < -SOFTMIN_CUTOFF {
-            return;
+        let inv_t = 1.0 / temperature;
+        let mut weights = [0.0f32; LANES];
+        for (w, &c) in weights.iter_mut().zip(&costs[..n]) {
+            let e = (self.best - c) * inv_t;
+            // Relative weights below e⁻²⁰ are dropped (and non-finite costs with them).
+            *w = if e >= -SOFTMIN_CUTOFF {
+                exp_approx(e)
+            } else {
+                0.0
+            };
         }
-        let w = e.exp();
-        self.w += w;
-        self.s += w * c;
-        self.a += p * w;
+        for ((&w, &c), &p) in weights.iter().zip(&costs[..n]).zip(&planes[..n]) {
+            if w > 0.0 {
+                self.w += w;
+                self.s += w * c;
+                self.a += p * w;
+            }
+        }
     }
 
     /// Merges another partial result.
@@ -308,9 +343,7 @@ pub fn plane_soft_argmax(
                 }
                 weights.filter_weighted_lanes(&mut slice, &confidence, &norm);
                 for (a, c) in acc.iter_mut().zip(&slice) {
-                    for (l, p) in hyps.iter().enumerate() {
-                        a.push(c[l], *p, temperature);
-                    }
+                    a.push_block(&c[..hyps.len()], hyps, temperature);
                 }
                 (acc, slice)
             },
@@ -440,6 +473,46 @@ mod tests {
         let (p, conf) = run([0.5, 0.5, 0.5]);
         assert!((p - (hyps[0] + hyps[1] + hyps[2]) / 3.0).length() < 1e-5);
         assert!(conf < 1e-4, "{conf}");
+    }
+
+    #[test]
+    fn approximate_exp_is_within_its_bound() {
+        for i in 0..=2000 {
+            let x = -20.0 * i as f32 / 2000.0;
+            let (a, e) = (exp_approx(x), x.exp());
+            assert!(((a - e) / e).abs() < 5e-6, "{x}: {a} vs {e}");
+        }
+        assert_eq!(exp_approx(0.0), 1.0);
+    }
+
+    #[test]
+    fn block_pushes_equal_single_pushes() {
+        let hyps: Vec<Vec3> = (0..11)
+            .map(|i| Vec3::new(i as f32 * 0.1, -0.05 * i as f32, -0.5))
+            .collect();
+        let costs = [
+            0.30,
+            0.10,
+            0.12,
+            0.50,
+            0.11,
+            0.2,
+            0.105,
+            f32::INFINITY,
+            0.13,
+            0.09,
+            0.4,
+        ];
+        let t = 0.01;
+        let (mut single, mut blocks) = (Softmin::default(), Softmin::default());
+        for (c, p) in costs.iter().zip(&hyps) {
+            single.push(*c, *p, t);
+        }
+        for (c, p) in costs.chunks(LANES).zip(hyps.chunks(LANES)) {
+            blocks.push_block(c, p, t);
+        }
+        let (x, y) = (single.finish(11, t), blocks.finish(11, t));
+        assert!((x.0 - y.0).length() < 1e-5 && (x.1 - y.1).abs() < 1e-5);
     }
 
     #[test]
