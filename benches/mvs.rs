@@ -1,27 +1,49 @@
 //! Plane MVS speed: one 640×480 target with 2 sources (the real-time budget is 25 ms), the whole
-//! stage and the step breakdown. Run with `cargo bench --bench mvs`.
+//! stage and the step breakdown, then the same target with 3 and 4 sources (the accuracy/speed
+//! curve: more sources are more accurate). Run with `cargo bench --bench mvs`.
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use planemvs::dataset::FrameSource;
 use planemvs::mvs::{Matcher, MvsConfig, SweepMatcher};
+use planemvs::select::{SelectConfig, select_sources};
 use planemvs::synth::{SynthConfig, SynthSequence};
 use std::hint::black_box;
 
 fn mvs(c: &mut Criterion) {
     let seq = SynthSequence::new(SynthConfig::new(3, 40));
-    let frames: Vec<_> = [20usize, 13, 27]
-        .iter()
-        .map(|&i| seq.read(i).expect("synthetic frame"))
+    let target = 20usize;
+    // Sources as the evaluation picks them (the paper's baseline rule), best first.
+    let metas: Vec<_> = (0..seq.len())
+        .map(|i| seq.meta(i).expect("synthetic meta"))
+        .collect();
+    let select = SelectConfig {
+        max_sources: 4,
+        ..SelectConfig::default()
+    };
+    let chosen = select_sources(&select, &seq.intrinsics(), &metas, target);
+    assert_eq!(chosen.len(), 4, "the bench scene has four sources");
+    let frames: Vec<_> = std::iter::once(target)
+        .chain(chosen)
+        .map(|i| seq.read(i).expect("synthetic frame"))
         .collect();
     let matcher = SweepMatcher::new(MvsConfig::default()).expect("default config");
     let sources = [&frames[1], &frames[2]];
     // Warm the feature cache as in a stream, where sources were targets before.
-    let out = matcher.estimate(&frames[0], &sources).expect("mvs");
-    eprintln!("one run: {:?}", out.timings);
+    for n in 2..=4 {
+        let all: Vec<_> = frames[1..=n].iter().collect();
+        let out = matcher.estimate(&frames[0], &all).expect("mvs");
+        eprintln!("one run, {n} sources: {:?}", out.timings);
+    }
     let mut group = c.benchmark_group("mvs");
     group.bench_function("640x480_2src", |b| {
         b.iter(|| black_box(matcher.estimate(&frames[0], &sources).expect("mvs")))
     });
+    for n in 3..=4 {
+        let more: Vec<_> = frames[1..=n].iter().collect();
+        group.bench_function(format!("640x480_{n}src"), |b| {
+            b.iter(|| black_box(matcher.estimate(&frames[0], &more).expect("mvs")))
+        });
+    }
     group.finish();
     // Step breakdown: mean over repeated runs.
     let runs = 20;

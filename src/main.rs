@@ -67,7 +67,7 @@ enum Command {
         #[arg(long)]
         frames: Option<usize>,
         /// Most source views per target.
-        #[arg(long, default_value_t = 2)]
+        #[arg(long, default_value_t = 3)]
         sources: usize,
         /// Write per-frame pictures (colour | depth | GT | error) into this directory.
         #[arg(long)]

@@ -18,7 +18,8 @@ pub struct SelectConfig {
     pub best_baseline_m: f64,
     /// Largest distance in frames between target and source. Paper: 20.
     pub max_frame_gap: usize,
-    /// Most sources per target. By default 2.
+    /// Most sources per target. By default 3: against 2, AbsRel 0.128 → 0.110 on the HoloLens
+    /// sample and 0.080 → 0.074 on a synthetic room, at 23 ms instead of 19 ms per 640×480 frame.
     pub max_sources: usize,
     /// Fraction of the target's view (sampled at [`SelectConfig::overlap_depth_m`]) that must project
     /// inside a source. By default 0.5.
@@ -34,7 +35,7 @@ impl Default for SelectConfig {
             max_baseline_m: 0.15,
             best_baseline_m: 0.10,
             max_frame_gap: 20,
-            max_sources: 2,
+            max_sources: 3,
             min_overlap: 0.5,
             overlap_depth_m: 2.0,
         }
@@ -147,7 +148,11 @@ mod tests {
     fn picks_the_baseline_nearest_to_ten_centimetres() {
         // Frames every 2 cm: the target at index 10 (x = 0.2); best sources at x = 0.1 and 0.3.
         let metas: Vec<FrameMeta> = (0..30).map(|i| meta(i, 0.02 * i as f64)).collect();
-        let s = select_sources(&SelectConfig::default(), &k(), &metas, 10);
+        let two = SelectConfig {
+            max_sources: 2,
+            ..SelectConfig::default()
+        };
+        let s = select_sources(&two, &k(), &metas, 10);
         assert_eq!(s.len(), 2);
         let mut s = s;
         s.sort();

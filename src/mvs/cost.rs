@@ -129,21 +129,25 @@ impl CostCurves {
         let sw = self.width as usize;
         let mut data = vec![INVALID_COST; w * h * l];
         data.par_chunks_mut(w * l).enumerate().for_each(|(y, row)| {
-            for x in 0..w {
-                for lv in 0..l {
-                    let (mut acc, mut n) = (0.0f32, 0u32);
-                    for dy in 0..f {
-                        for dx in 0..f {
-                            let c = self.data[((y * f + dy) * sw + x * f + dx) * l + lv];
-                            if c < INVALID_THRESHOLD {
-                                acc += c;
-                                n += 1;
-                            }
+            // Whole curves are added level-wise (contiguous, so the loops vectorise).
+            let (mut acc, mut n) = (vec![0.0f32; l], vec![0.0f32; l]);
+            for (x, out) in row.chunks_exact_mut(l).enumerate() {
+                acc.fill(0.0);
+                n.fill(0.0);
+                for dy in 0..f {
+                    for dx in 0..f {
+                        let start = ((y * f + dy) * sw + x * f + dx) * l;
+                        for ((a, k), &c) in
+                            acc.iter_mut().zip(&mut n).zip(&self.data[start..start + l])
+                        {
+                            let seen = c < INVALID_THRESHOLD;
+                            *a += if seen { c } else { 0.0 };
+                            *k += if seen { 1.0 } else { 0.0 };
                         }
                     }
-                    if n > 0 {
-                        row[x * l + lv] = acc / n as f32;
-                    }
+                }
+                for ((o, &a), &k) in out.iter_mut().zip(&acc).zip(&n) {
+                    *o = if k > 0.0 { a / k } else { INVALID_COST };
                 }
             }
         });
@@ -283,9 +287,10 @@ fn sweep_pixel(src: &SourceWarp, base: Vec3, step_vec: Vec3, z: f32, out: &mut [
         }
         for (k, o) in chunk.iter_mut().enumerate() {
             let (i, (fx, fy)) = (index[k], frac[k]);
-            let (r0, r1) = (&d[i..i + 2], &d[i + w..i + w + 2]);
-            let top = r0[0] + fx * (r0[1] - r0[0]);
-            let bottom = r1[0] + fx * (r1[1] - r1[0]);
+            // One bounds check for the 2×2 neighbourhood.
+            let q = &d[i..i + w + 2];
+            let top = q[0] + fx * (q[1] - q[0]);
+            let bottom = q[w] + fx * (q[w + 1] - q[w]);
             let cost = (z - (top + fy * (bottom - top))).abs().min(TRUNCATION);
             *o = if inside[k] { cost } else { f32::INFINITY };
         }
@@ -343,19 +348,33 @@ fn combine_levels(
     }
 }
 
-/// The matching cost of target pixel `index` (row-major in the target's working grid) at any inverse
-/// depth `s` by the direct warp — what [`CostCurves::sample`] approximates between levels. Used
-/// where the curves' level spacing is too coarse (the final sub-level search).
-pub fn pixel_cost(target: &FrameFeatures, sources: &[SourceWarp], index: usize, s: f32) -> f32 {
+/// The matching costs of target pixel `index` (row-major in the target's working grid) at the
+/// inverse depths `s` (written to `out`, same length) by the direct warp — what
+/// [`CostCurves::sample`] approximates between levels. Used where the curves' level spacing is too
+/// coarse (the final sub-level search); the pixel's warp `A x̃` is formed once for all depths.
+pub fn pixel_costs(
+    target: &FrameFeatures,
+    sources: &[SourceWarp],
+    index: usize,
+    s: &[f32],
+    out: &mut [f32],
+) {
     let w = target.descriptor.width() as usize;
     let (u, v) = ((index % w) as f32, (index / w) as f32);
     let z = target.descriptor.as_slice()[index];
     let x = Vec3::new(u, v, 1.0);
-    let mut costs = [f32::INFINITY; MAX_SOURCES];
-    for (c, src) in costs.iter_mut().zip(sources) {
-        *c = sample_cost(src, src.a * x + src.b * s, z);
+    let sources = &sources[..sources.len().min(MAX_SOURCES)];
+    let mut ax = [Vec3::ZERO; MAX_SOURCES];
+    for (a, src) in ax.iter_mut().zip(sources) {
+        *a = src.a * x;
     }
-    combine(&costs[..sources.len().min(MAX_SOURCES)])
+    for (o, &sk) in out.iter_mut().zip(s) {
+        let mut costs = [f32::INFINITY; MAX_SOURCES];
+        for ((c, src), a) in costs.iter_mut().zip(sources).zip(&ax) {
+            *c = sample_cost(src, *a + src.b * sk, z);
+        }
+        *o = combine(&costs[..sources.len()]);
+    }
 }
 
 /// Oracle: the cost at target pixel (u, v) of plane `p` (target camera, working resolution) by the

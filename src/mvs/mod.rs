@@ -138,7 +138,7 @@ impl Default for MvsConfig {
             near_m: 0.3,
             far_m: 12.0,
             hypotheses: HypothesisConfig {
-                per_axis: 6,
+                per_axis: 3,
                 ..HypothesisConfig::default()
             },
             fronto_hypotheses: 48,
@@ -412,7 +412,8 @@ impl Matcher for SweepMatcher {
             .map(|p| Vec3::from_array(*p))
             .collect();
         let rays_work = volume::pixel_rays(&tf.intrinsics);
-        let exact = |i: usize, s: f32| cost::pixel_cost(&tf, &warps, i, s);
+        let exact =
+            |i: usize, s: &[f32], out: &mut [f32]| cost::pixel_costs(&tf, &warps, i, s, out);
         let _costs = refine::refine(
             &curves,
             &rays_work,

@@ -102,39 +102,58 @@ impl Aggregator {
         })
     }
 
-    /// As [`Aggregator::costs`], with the exact per-pixel cost `exact(pixel, inverse depth)`.
+    /// As [`Aggregator::costs`], with the exact per-pixel costs: `exact(pixel, inverse depths, out)`
+    /// writes the pixel's cost at each inverse depth.
     fn exact_costs(
         &self,
-        exact: &(dyn Fn(usize, f32) -> f32 + Sync),
+        exact: &ExactCost<'_>,
         rays: &[Vec3],
         lanes: usize,
         candidate: impl Fn(usize, usize) -> Vec3 + Sync,
     ) -> Vec<Lane> {
-        self.aggregate(rays.len(), lanes, |i, l| {
-            let s = -candidate(i, l).dot(rays[i]);
-            let cost = if s > 0.0 {
-                exact(i, s)
-            } else {
-                OUT_OF_RANGE_COST
-            };
-            if cost < super::cost::INVALID_THRESHOLD {
-                cost
-            } else {
-                UNSEEN_COST
-            }
-        })
+        let mut slice: Vec<Lane> = (0..rays.len())
+            .into_par_iter()
+            .map(|i| {
+                let s: Lane = std::array::from_fn(|l| {
+                    if l < lanes {
+                        -candidate(i, l).dot(rays[i])
+                    } else {
+                        0.0
+                    }
+                });
+                let mut c = [0.0f32; LANES];
+                exact(i, &s[..lanes], &mut c[..lanes]);
+                for (c, &s) in c.iter_mut().zip(&s).take(lanes) {
+                    *c = if s <= 0.0 {
+                        OUT_OF_RANGE_COST
+                    } else if *c < super::cost::INVALID_THRESHOLD {
+                        *c
+                    } else {
+                        UNSEEN_COST
+                    };
+                }
+                c
+            })
+            .collect();
+        self.weights
+            .filter_weighted_lanes(&mut slice, &self.confidence, &self.norm);
+        slice
     }
 }
 
+/// The direct-warp matching cost of one pixel at several inverse depths:
+/// `exact(pixel, inverse depths, costs out)` ([`super::cost::pixel_costs`]).
+pub type ExactCost<'a> = dyn Fn(usize, &[f32], &mut [f32]) + Sync + 'a;
+
 /// Refines `planes` (one per pixel of the curves' grid, target camera) in place. `guide` is the
-/// working-resolution grey image; `exact(pixel, s)` is the direct-warp matching cost at inverse
-/// depth `s` ([`super::cost::pixel_cost`]). Returns the aggregated cost of the final plane per pixel.
+/// working-resolution grey image; `exact` gives the direct-warp matching costs of a pixel
+/// ([`ExactCost`]). Returns the aggregated cost of the final plane per pixel.
 pub fn refine(
     curves: &CostCurves,
     rays: &[Vec3],
     guide: &crate::raster::Raster<f32>,
     planes: &mut [Vec3],
-    exact: &(dyn Fn(usize, f32) -> f32 + Sync),
+    exact: &ExactCost<'_>,
     config: &RefineConfig,
 ) -> Vec<f32> {
     let weights = EdgeWeights::new(guide, config.sigma_s, config.sigma_r);

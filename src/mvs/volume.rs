@@ -172,19 +172,18 @@ pub fn curve_confidence(curves: &CostCurves) -> Vec<f32> {
         .data
         .par_chunks(l)
         .map(|curve| {
-            let (mut sum, mut n, mut min) = (0.0f32, 0u32, f32::INFINITY);
-            for &c in curve
-                .iter()
-                .filter(|c| **c < super::cost::INVALID_THRESHOLD)
-            {
-                sum += c;
-                n += 1;
-                min = min.min(c);
+            // Branch-free over the levels so it vectorises.
+            let (mut sum, mut n, mut min) = (0.0f32, 0.0f32, f32::INFINITY);
+            for &c in curve {
+                let seen = c < super::cost::INVALID_THRESHOLD;
+                sum += if seen { c } else { 0.0 };
+                n += if seen { 1.0 } else { 0.0 };
+                min = min.min(if seen { c } else { f32::INFINITY });
             }
-            if n < 2 {
+            if n < 2.0 {
                 1e-3
             } else {
-                (sum / n as f32 - min).max(0.0) + 1e-3
+                (sum / n - min).max(0.0) + 1e-3
             }
         })
         .collect()
@@ -236,7 +235,10 @@ impl Softmin {
     #[inline]
     fn rescale(&mut self, new_best: f32, temperature: f32) {
         if self.best.is_finite() {
-            let f = ((new_best - self.best) / temperature).exp();
+            let e = (new_best - self.best) / temperature;
+            // What falls below the cutoff no longer matters; dropping it also keeps the sums from
+            // sinking into subnormal floats, which are slow in everything computed from them.
+            let f = if e < -SOFTMIN_CUTOFF { 0.0 } else { e.exp() };
             self.w *= f;
             self.s *= f;
             self.a *= f;
@@ -309,7 +311,11 @@ impl Softmin {
         // q_j = w_j / W: H = Σ q_j (c_j − m)/T + ln W = (S/W − m)/T + ln W.
         let entropy = (self.s / self.w - self.best) / temperature + self.w.ln();
         let ln_n = (n as f32).ln().max(1e-6);
-        (self.a / self.w, (1.0 - entropy / ln_n).clamp(0.0, 1.0))
+        // Components that are zero but for vanishing weights (a hypothesis set where most planes
+        // have p_x = 0, say) come out subnormal, and subnormal planes slow every later step ~2×.
+        let p = self.a / self.w;
+        let p = Vec3::select(p.abs().cmplt(Vec3::splat(1e-20)), Vec3::ZERO, p);
+        (p, (1.0 - entropy / ln_n).clamp(0.0, 1.0))
     }
 }
 
