@@ -102,10 +102,11 @@ pub struct MvsConfig {
     pub near_m: f32,
     /// Farthest depth swept, metres. By default 12.
     pub far_m: f32,
-    /// Slanted hypotheses. By default the paper's ranges with 6 per axis (216) instead of the
-    /// paper's 8 (512): equal accuracy here (8-frame subsets: synthetic AbsRel 0.078 vs 0.076,
-    /// HoloLens 0.149 vs 0.150; the paper's own ablation: 6/8/10 per axis → 0.091/0.088/0.088) at
-    /// 2.4× fewer volume slices. `HypothesisConfig::default()` is the paper's 512.
+    /// Slanted hypotheses. By default the paper's ranges with 3 per axis (27) instead of the
+    /// paper's 8 (512): with the fronto-parallel set carrying depth and the local fit the
+    /// orientation, 3, 4, 5 and 6 per axis gave the same accuracy (HoloLens AbsRel 0.128–0.129,
+    /// 2 sources; 6 and 8 per axis had matched before) at 3.5× fewer volume slices than 6
+    /// (`docs/MVS.md`). `HypothesisConfig::default()` is the paper's 512.
     pub hypotheses: HypothesisConfig,
     /// Extra fronto-parallel hypotheses `p = (0, 0, −s)` at this many inverse depths spread over
     /// the sweep range (0 = the paper's set only). By default 48: the 8-per-axis grid has only three
