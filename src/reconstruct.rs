@@ -14,7 +14,7 @@
 use crate::classes::PlaneClass;
 use crate::detect::{Detections, PlaneInstance};
 use crate::frame::PosedFrame;
-use crate::geometry::{CamPlane, WorldPlane};
+use crate::geometry::{CamPlane, UpEstimator, WorldPlane};
 use crate::mvs::MvsOutput;
 use crate::raster::{DepthMap, Raster};
 use glam::{DVec3, Vec3};
@@ -24,9 +24,10 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
 pub struct ReconstructConfig {
-    /// World up direction (unit), when the world frame has gravity along an axis. By default +z
-    /// (synthetic recordings). `None` estimates it as the normal of the largest horizontal-looking
-    /// plane below the camera.
+    /// World up direction, when it is known. `None` (the default) estimates it from the camera
+    /// trajectory ([`UpEstimator`]: the mean camera up, snapped to a world axis within 30°) — over
+    /// the stream so far in a [`Reconstructor`], from the frame's own pose in [`reconstruct`]. On the
+    /// synthetic rooms this gives their +z, on the HoloLens sample its +y.
     pub world_up: Option<[f64; 3]>,
     /// A region is planar when the median relative inverse-depth residual of its pixels to its pooled
     /// plane is below this. By default 0.06.
@@ -54,7 +55,7 @@ pub struct ReconstructConfig {
 impl Default for ReconstructConfig {
     fn default() -> Self {
         Self {
-            world_up: Some([0.0, 0.0, 1.0]),
+            world_up: None,
             planarity_gate: 0.06,
             merge_angle_deg: 25.0,
             merge_depth: 0.05,
@@ -183,12 +184,71 @@ fn union_find_root(parent: &mut [usize], mut x: usize) -> usize {
     x
 }
 
-/// Reconstructs the planes of one frame from its detections and MVS output.
+/// Reconstruction of a stream: the settings and, where the world up is not given, its running
+/// estimate from the poses of the frames reconstructed so far.
+#[derive(Debug, Clone)]
+pub struct Reconstructor {
+    config: ReconstructConfig,
+    up: UpEstimator,
+}
+
+impl Reconstructor {
+    /// A reconstructor that has seen no frame.
+    pub fn new(config: ReconstructConfig) -> Self {
+        Self {
+            config,
+            up: UpEstimator::new(),
+        }
+    }
+
+    /// The world up used for the last frame (the configured one, or the estimate).
+    pub fn world_up(&self) -> Option<DVec3> {
+        known_up(&self.config).or_else(|| self.up.up())
+    }
+
+    /// Reconstructs the planes of the next frame of the stream.
+    pub fn reconstruct(
+        &mut self,
+        frame: &PosedFrame,
+        det: &Detections,
+        mvs: &MvsOutput,
+    ) -> Reconstruction {
+        if known_up(&self.config).is_none() {
+            self.up.observe(&frame.world_from_cam);
+        }
+        reconstruct_with_up(frame, det, mvs, &self.config, self.world_up())
+    }
+}
+
+fn known_up(config: &ReconstructConfig) -> Option<DVec3> {
+    config
+        .world_up
+        .and_then(|u| DVec3::from_array(u).try_normalize())
+}
+
+/// Reconstructs the planes of one frame from its detections and MVS output (without a known world
+/// up, the frame's own camera up is the estimate; a stream should use a [`Reconstructor`]).
 pub fn reconstruct(
     frame: &PosedFrame,
     det: &Detections,
     mvs: &MvsOutput,
     config: &ReconstructConfig,
+) -> Reconstruction {
+    let up = known_up(config).or_else(|| {
+        let mut e = UpEstimator::new();
+        e.observe(&frame.world_from_cam);
+        e.up()
+    });
+    reconstruct_with_up(frame, det, mvs, config, up)
+}
+
+/// [`reconstruct`] with the world up (unit) given, `None` = unknown (no gravity classes or snapping).
+fn reconstruct_with_up(
+    frame: &PosedFrame,
+    det: &Detections,
+    mvs: &MvsOutput,
+    config: &ReconstructConfig,
+    world_up: Option<DVec3>,
 ) -> Reconstruction {
     let (gw, gh) = det.labels.size();
     let (mw, mh) = mvs.planes_work.size();
@@ -346,10 +406,7 @@ pub fn reconstruct(
 
     // --- Planarity, area, score, class ---
     let pose = frame.world_from_cam;
-    let up_cam: Option<DVec3> = config
-        .world_up
-        .and_then(|u| DVec3::from_array(u).try_normalize())
-        .map(|u| pose.rotation.transpose() * u);
+    let up_cam: Option<DVec3> = world_up.map(|u| pose.rotation.transpose() * u);
     let mut rejected_nonplanar = 0;
     struct Kept {
         q: DVec3,

@@ -208,7 +208,8 @@ pub fn evaluate(
     let mut has_plane_gt = false;
     let mut detect_ms = 0.0;
     let detector = crate::detect::RegionDetector::default();
-    let recon_config = crate::reconstruct::ReconstructConfig::default();
+    let mut reconstructor =
+        crate::reconstruct::Reconstructor::new(crate::reconstruct::ReconstructConfig::default());
     let class_of: Vec<(u16, crate::classes::PlaneClass)> = source
         .world_planes()
         .map(|p| p.iter().map(|g| (g.id, g.class)).collect())
@@ -243,7 +244,7 @@ pub fn evaluate(
                     use crate::detect::Detector;
                     let t0 = std::time::Instant::now();
                     let det = detector.detect(&target);
-                    let rec = crate::reconstruct::reconstruct(&target, &det, &out, &recon_config);
+                    let rec = reconstructor.reconstruct(&target, &det, &out);
                     detect_ms += t0.elapsed().as_secs_f64() * 1e3;
                     if with_map {
                         let t1 = std::time::Instant::now();

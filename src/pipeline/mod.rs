@@ -29,7 +29,7 @@ use crate::detect::{Detections, Detector, RegionConfig, RegionDetector};
 use crate::frame::PosedFrame;
 use crate::fusion::{FusionConfig, MapEvent, ObserveConfig, PlaneMap, PlaneSnapshot};
 use crate::mvs::{Matcher, MvsConfig, MvsOutput, SweepMatcher};
-use crate::reconstruct::{ReconstructConfig, Reconstruction, reconstruct};
+use crate::reconstruct::{ReconstructConfig, Reconstruction, Reconstructor};
 use crate::select::{KeyframeBuffer, SelectConfig};
 use crossbeam_channel::{Sender, TrySendError, bounded};
 use serde::Serialize;
@@ -431,7 +431,7 @@ impl Pipeline {
 
         // --- reconstruction: joins MVS and detection of the same frame ---
         let (recon_tx, recon_rx) = bounded::<Reconstructed>(q);
-        let recon_config = config.reconstruct;
+        let mut reconstructor = Reconstructor::new(config.reconstruct);
         handles.push(spawn("reconstruct", move || {
             for mut item in mvs_rx {
                 // One detection per frame handed to the detector, in the same order.
@@ -454,7 +454,7 @@ impl Pipeline {
                     None
                 };
                 if let (Some(mvs), Some(det)) = (&item.mvs, &det) {
-                    item.reconstruction = Some(reconstruct(&item.frame, det, mvs, &recon_config));
+                    item.reconstruction = Some(reconstructor.reconstruct(&item.frame, det, mvs));
                     item.trace.reconstruct_end = Some(Instant::now());
                 }
                 item.detections = det;
