@@ -18,6 +18,7 @@ use crate::geometry::{CamPlane, UpEstimator, WorldPlane};
 use crate::mvs::MvsOutput;
 use crate::raster::{DepthMap, Raster};
 use glam::{DVec3, Vec3};
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 /// Reconstruction settings.
@@ -265,8 +266,9 @@ fn reconstruct_with_up(
     let mut cands: Vec<Candidate> = det.instances.iter().map(|_| Candidate::empty()).collect();
     for (k, inst) in det.instances.iter().enumerate() {
         cands[k].members.push(k);
-        for y in 0..gh {
-            for x in 0..gw {
+        let (xs, ys) = inst.grid_box(det.scale);
+        for y in ys {
+            for x in xs.clone() {
                 if !*inst.mask.get(x, y) {
                     continue;
                 }
@@ -442,8 +444,9 @@ fn reconstruct_with_up(
         let mut bbox = [u32::MAX, u32::MAX, 0, 0];
         for &m in &c.members {
             let inst: &PlaneInstance = &det.instances[m];
-            for y in 0..gh {
-                for x in 0..gw {
+            let (xs, ys) = inst.grid_box(det.scale);
+            for y in ys {
+                for x in xs.clone() {
                     if *inst.mask.get(x, y) {
                         *mask.get_mut(x, y) = true;
                         bbox = [
@@ -463,11 +466,14 @@ fn reconstruct_with_up(
             }
         }
         let area = mask.as_slice().iter().filter(|m| **m).count();
-        if (area as f32) < config.min_area * n_grid as f32 || residuals.len() < area / 2 {
+        if (area as f32) < config.min_area * n_grid as f32
+            || residuals.is_empty()
+            || residuals.len() < area / 2
+        {
             continue;
         }
-        residuals.sort_by(f32::total_cmp);
-        let residual = residuals[residuals.len() / 2];
+        let mid = residuals.len() / 2;
+        let residual = *residuals.select_nth_unstable_by(mid, f32::total_cmp).1;
         if residual > config.planarity_gate {
             rejected_nonplanar += 1;
             continue;
@@ -607,26 +613,59 @@ pub fn stitch_depth(
     instances: &[(&Raster<bool>, Vec3)],
 ) -> DepthMap {
     let (w, h) = frame.size();
+    let s = scale.max(1);
     let k = frame.intrinsics.k_inv_f32();
-    Raster::from_fn(w, h, |x, y| {
-        let (gx, gy) = (x / scale.max(1), y / scale.max(1));
-        let r = k * Vec3::new(x as f32, y as f32, 1.0);
-        let mut best = f32::INFINITY;
-        for (mask, q) in instances {
-            let (mw, mh) = mask.size();
-            if gx < mw && gy < mh && *mask.get(gx, gy) {
-                let d = 1.0 / q.dot(r);
-                if d > 1e-4 && d.is_finite() && d < best {
-                    best = d;
+    // Which instances cover each detector cell, as offsets into one index list (CSR): a pixel then
+    // tests only the one or two masks over it instead of every mask.
+    let (gw, gh) = (w.div_ceil(s) as usize, h.div_ceil(s) as usize);
+    fn covered(mask: &Raster<bool>, gw: usize, gh: usize) -> impl Iterator<Item = usize> + '_ {
+        let (mw, mh) = mask.size();
+        (0..gh.min(mh as usize)).flat_map(move |gy| {
+            (0..gw.min(mw as usize))
+                .filter(move |&gx| *mask.get(gx as u32, gy as u32))
+                .map(move |gx| gy * gw + gx)
+        })
+    }
+    let mut offsets = vec![0usize; gw * gh + 1];
+    for (mask, _) in instances {
+        for cell in covered(mask, gw, gh) {
+            offsets[cell + 1] += 1;
+        }
+    }
+    for i in 1..offsets.len() {
+        offsets[i] += offsets[i - 1];
+    }
+    let mut next = offsets.clone();
+    let mut members = vec![0usize; offsets[gw * gh]];
+    for (j, (mask, _)) in instances.iter().enumerate() {
+        for cell in covered(mask, gw, gh) {
+            members[next[cell]] = j;
+            next[cell] += 1;
+        }
+    }
+    let mut out = vec![0.0f32; w as usize * h as usize];
+    out.par_chunks_mut(w as usize)
+        .enumerate()
+        .for_each(|(y, row)| {
+            let gy = y / s as usize;
+            for (x, o) in row.iter_mut().enumerate() {
+                let cell = gy * gw + x / s as usize;
+                let r = k * Vec3::new(x as f32, y as f32, 1.0);
+                let mut best = f32::INFINITY;
+                for &j in &members[offsets[cell]..offsets[cell + 1]] {
+                    let d = 1.0 / instances[j].1.dot(r);
+                    if d > 1e-4 && d.is_finite() && d < best {
+                        best = d;
+                    }
                 }
+                *o = if best.is_finite() {
+                    best
+                } else {
+                    *pixel_depth.get(x as u32, y as u32)
+                };
             }
-        }
-        if best.is_finite() {
-            best
-        } else {
-            *pixel_depth.get(x, y)
-        }
-    })
+        });
+    Raster::from_vec(w, h, out).unwrap_or_else(|_| Raster::filled(w, h, 0.0))
 }
 
 /// Upsamples a detector-grid mask to full resolution (nearest).

@@ -18,7 +18,8 @@ use serde::{Deserialize, Serialize};
 /// One detected plane instance. Masks live on the detector's grid (`1/scale` of the image).
 #[derive(Debug, Clone)]
 pub struct PlaneInstance {
-    /// Box `[x0, y0, x1, y1)` in full-resolution pixels.
+    /// Box `[x0, y0, x1, y1)` in full-resolution pixels; the mask lies inside it (consumers scan
+    /// only the box).
     pub bbox: [u32; 4],
     /// Detection score in (0, 1).
     pub score: f32,
@@ -34,6 +35,17 @@ impl PlaneInstance {
     /// Pixels in the binary mask.
     pub fn area(&self) -> usize {
         self.mask.as_slice().iter().filter(|m| **m).count()
+    }
+
+    /// The box on the detector grid of `1/scale` (columns, rows), clamped to the mask's size.
+    pub fn grid_box(&self, scale: u32) -> (std::ops::Range<u32>, std::ops::Range<u32>) {
+        let s = scale.max(1);
+        let (w, h) = self.mask.size();
+        let [x0, y0, x1, y1] = self.bbox;
+        (
+            (x0 / s).min(w)..x1.div_ceil(s).min(w),
+            (y0 / s).min(h)..y1.div_ceil(s).min(h),
+        )
     }
 }
 
@@ -140,21 +152,31 @@ impl Detector for RegionDetector {
         let grid = (wu * hu) as f32;
         let instances = (0..n)
             .map(|k| {
-                let mask = Raster::from_fn(w, h, |x, y| *labels.get(x, y) == k as u32);
-                let soft = Raster::from_fn(w, h, |x, y| {
-                    let (mut inside, mut total) = (0u32, 0u32);
-                    for dy in -1i32..=1 {
-                        for dx in -1i32..=1 {
-                            let (xx, yy) = (x as i32 + dx, y as i32 + dy);
-                            if xx >= 0 && yy >= 0 && xx < w as i32 && yy < h as i32 {
-                                total += 1;
-                                inside += u32::from(*labels.get(xx as u32, yy as u32) == k as u32);
+                let b = boxes[k];
+                // Only the box (for σ, the box grown by one pixel) can be non-zero.
+                let mut mask = Raster::filled(w, h, false);
+                for y in b[1]..b[3] {
+                    for x in b[0]..b[2] {
+                        *mask.get_mut(x, y) = *labels.get(x, y) == k as u32;
+                    }
+                }
+                let mut soft = Raster::filled(w, h, 0.0f32);
+                for y in b[1].saturating_sub(1)..(b[3] + 1).min(h) {
+                    for x in b[0].saturating_sub(1)..(b[2] + 1).min(w) {
+                        let (mut inside, mut total) = (0u32, 0u32);
+                        for dy in -1i32..=1 {
+                            for dx in -1i32..=1 {
+                                let (xx, yy) = (x as i32 + dx, y as i32 + dy);
+                                if xx >= 0 && yy >= 0 && xx < w as i32 && yy < h as i32 {
+                                    total += 1;
+                                    inside +=
+                                        u32::from(*labels.get(xx as u32, yy as u32) == k as u32);
+                                }
                             }
                         }
+                        *soft.get_mut(x, y) = inside as f32 / total.max(1) as f32;
                     }
-                    inside as f32 / total.max(1) as f32
-                });
-                let b = boxes[k];
+                }
                 let box_area = ((b[2] - b[0]) * (b[3] - b[1])).max(1) as f32;
                 // Large, compact regions are likelier planes; final scores come from reconstruction.
                 let fill = areas[k] as f32 / box_area;
@@ -178,6 +200,43 @@ impl Detector for RegionDetector {
             scale: c.scale,
             labels,
             instances,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn grid_box_covers_the_pixel_box_and_stays_on_the_grid() {
+        let inst = PlaneInstance {
+            bbox: [5, 8, 17, 40],
+            score: 0.5,
+            mask: Raster::filled(6, 9, false),
+            soft: Raster::filled(6, 9, 0.0),
+            class: None,
+        };
+        // Pixels 5..17 are grid columns 1..5 (17/4 rounded up); rows 8..40 → 2..10, clamped to 9.
+        assert_eq!(inst.grid_box(4), (1..5, 2..9));
+    }
+
+    #[test]
+    fn every_mask_pixel_lies_in_its_box() {
+        let seq = crate::synth::SynthSequence::new(crate::synth::SynthConfig::new(5, 4));
+        let frame = crate::dataset::FrameSource::read(&seq, 1).unwrap();
+        let det = RegionDetector::default().detect(&frame);
+        assert!(det.instances.len() > 3);
+        for inst in &det.instances {
+            let (xs, ys) = inst.grid_box(det.scale);
+            let (w, h) = inst.mask.size();
+            for y in 0..h {
+                for x in 0..w {
+                    if *inst.mask.get(x, y) || *inst.soft.get(x, y) > 0.5 {
+                        assert!(xs.contains(&x) && ys.contains(&y), "({x}, {y}) outside");
+                    }
+                }
+            }
         }
     }
 }
