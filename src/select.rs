@@ -18,8 +18,9 @@ pub struct SelectConfig {
     pub best_baseline_m: f64,
     /// Largest distance in frames between target and source. Paper: 20.
     pub max_frame_gap: usize,
-    /// Most sources per target. By default 3: against 2, AbsRel 0.128 → 0.110 on the HoloLens
-    /// sample and 0.080 → 0.074 on a synthetic room, at 23 ms instead of 19 ms per 640×480 frame.
+    /// Most sources per target. By default 3: against 2, pixel AbsRel 0.116 → 0.101 on the HoloLens
+    /// sample and 0.515 → 0.076 on the 300-frame seed-1 room (whose views near a textureless lamp
+    /// fail with 2), at ≈ 25 ms instead of ≈ 22 ms per 640×480 frame (`docs/MVS.md`).
     pub max_sources: usize,
     /// Fraction of the target's view (sampled at [`SelectConfig::overlap_depth_m`]) that must project
     /// inside a source. By default 0.5.

@@ -36,6 +36,10 @@ pub struct RefineConfig {
     pub sigma_s: f32,
     /// Range scale of the edge-aware aggregation, grey levels. By default 25.
     pub sigma_r: f32,
+    /// Times the aggregation's row-then-column pass pair runs. By default 1: a second pair, which
+    /// helps the coarse volume, changed pixel AbsRel here by < 0.003 either way (HoloLens 0.1013 →
+    /// 0.1011, synthetic rooms 0.1305 → 0.1283 and 0.0711 → 0.0716) for ~1 ms.
+    pub iterations: usize,
 }
 
 impl Default for RefineConfig {
@@ -45,6 +49,7 @@ impl Default for RefineConfig {
             depth_step: 0.12,
             sigma_s: 24.0,
             sigma_r: 25.0,
+            iterations: 1,
         }
     }
 }
@@ -156,7 +161,8 @@ pub fn refine(
     exact: &ExactCost<'_>,
     config: &RefineConfig,
 ) -> Vec<f32> {
-    let weights = EdgeWeights::new(guide, config.sigma_s, config.sigma_r);
+    let weights =
+        EdgeWeights::new(guide, config.sigma_s, config.sigma_r).repeated(config.iterations);
     let confidence = curve_confidence(curves);
     let norm = weights.normaliser(&confidence);
     let agg = Aggregator {

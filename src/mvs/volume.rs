@@ -28,6 +28,8 @@ pub struct EdgeWeights {
     horizontal: Vec<f32>,
     /// `vertical[y·w + x]`: weight between (x, y−1) and (x, y) (y ≥ 1).
     vertical: Vec<f32>,
+    /// How many times the horizontal-then-vertical pass pair runs.
+    iterations: usize,
 }
 
 impl EdgeWeights {
@@ -57,7 +59,16 @@ impl EdgeWeights {
             height: h,
             horizontal,
             vertical,
+            iterations: 1,
         }
+    }
+
+    /// The same weights with the horizontal-then-vertical pass pair run `iterations` times (at least
+    /// once). One pair leaves streaks along the last pass's direction on textureless regions (each
+    /// column takes whatever its row pass brought in); a second pair spreads them across.
+    pub fn repeated(mut self, iterations: usize) -> Self {
+        self.iterations = iterations.max(1);
+        self
     }
 
     /// Filters `values · confidence` and normalises by the filtered confidence (`norm`, from
@@ -100,6 +111,12 @@ impl EdgeWeights {
 
     /// [`EdgeWeights::filter`] on [`LANES`] images at once.
     pub fn filter_lanes(&self, img: &mut [Lane]) {
+        for _ in 0..self.iterations {
+            self.pass_pair_lanes(img);
+        }
+    }
+
+    fn pass_pair_lanes(&self, img: &mut [Lane]) {
         let (w, h) = (self.width, self.height);
         #[inline(always)]
         fn step(dst: &mut Lane, src: &Lane, wgt: f32) {
@@ -135,8 +152,15 @@ impl EdgeWeights {
         }
     }
 
-    /// Filters an image in place: forward and backward passes along rows, then along columns.
+    /// Filters an image in place: forward and backward passes along rows, then along columns, the
+    /// pair [`EdgeWeights::repeated`] times.
     pub fn filter(&self, img: &mut [f32]) {
+        for _ in 0..self.iterations {
+            self.pass_pair(img);
+        }
+    }
+
+    fn pass_pair(&self, img: &mut [f32]) {
         let (w, h) = (self.width, self.height);
         for y in 0..h {
             let row = &mut img[y * w..(y + 1) * w];
@@ -421,7 +445,7 @@ mod tests {
     #[test]
     fn lane_filter_matches_the_scalar_filter() {
         let guide = Raster::from_fn(13, 7, |x, y| ((x * 37 + y * 11) % 50) as f32 * 4.0);
-        let weights = EdgeWeights::new(&guide, 5.0, 20.0);
+        let weights = EdgeWeights::new(&guide, 5.0, 20.0).repeated(2);
         let slices: Vec<Vec<f32>> = (0..LANES)
             .map(|l| (0..91).map(|i| ((i * (l + 3)) % 17) as f32).collect())
             .collect();
