@@ -35,13 +35,10 @@ fn mvs(c: &mut Criterion) {
         eprintln!("one run, {n} sources: {:?}", out.timings);
     }
     let mut group = c.benchmark_group("mvs");
-    group.bench_function("640x480_2src", |b| {
-        b.iter(|| black_box(matcher.estimate(&frames[0], &sources).expect("mvs")))
-    });
-    for n in 3..=4 {
-        let more: Vec<_> = frames[1..=n].iter().collect();
+    for n in 2..=4 {
+        let some: Vec<_> = frames[1..=n].iter().collect();
         group.bench_function(format!("640x480_{n}src"), |b| {
-            b.iter(|| black_box(matcher.estimate(&frames[0], &more).expect("mvs")))
+            b.iter(|| black_box(matcher.estimate(&frames[0], &some).expect("mvs")))
         });
     }
     group.finish();

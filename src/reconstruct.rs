@@ -227,20 +227,16 @@ fn known_up(config: &ReconstructConfig) -> Option<DVec3> {
         .and_then(|u| DVec3::from_array(u).try_normalize())
 }
 
-/// Reconstructs the planes of one frame from its detections and MVS output (without a known world
-/// up, the frame's own camera up is the estimate; a stream should use a [`Reconstructor`]).
+/// Reconstructs the planes of one frame from its detections and MVS output: a [`Reconstructor`] that
+/// sees only this frame (without a known world up, the frame's own camera up is the estimate; a
+/// stream should keep one `Reconstructor`).
 pub fn reconstruct(
     frame: &PosedFrame,
     det: &Detections,
     mvs: &MvsOutput,
     config: &ReconstructConfig,
 ) -> Reconstruction {
-    let up = known_up(config).or_else(|| {
-        let mut e = UpEstimator::new();
-        e.observe(&frame.world_from_cam);
-        e.up()
-    });
-    reconstruct_with_up(frame, det, mvs, config, up)
+    Reconstructor::new(*config).reconstruct(frame, det, mvs)
 }
 
 /// [`reconstruct`] with the world up (unit) given, `None` = unknown (no gravity classes or snapping).

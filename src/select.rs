@@ -20,7 +20,7 @@ pub struct SelectConfig {
     pub max_frame_gap: usize,
     /// Most sources per target. By default 3: against 2, pixel AbsRel 0.116 → 0.101 on the HoloLens
     /// sample and 0.515 → 0.076 on the 300-frame seed-1 room (whose views near a textureless lamp
-    /// fail with 2), at ≈ 25 ms instead of ≈ 22 ms per 640×480 frame (`docs/MVS.md`).
+    /// fail with 2), at 22–25 ms instead of 19–22 ms per 640×480 frame (`docs/MVS.md`).
     pub max_sources: usize,
     /// Fraction of the target's view (sampled at [`SelectConfig::overlap_depth_m`]) that must project
     /// inside a source. By default 0.5.

@@ -5,8 +5,8 @@
 //! mostly cancelling as they look around. World frames of posed video are in practice gravity-aligned
 //! along one axis (HoloLens and ARKit: +y, ScanNet and our synthetic rooms: +z), so a mean within
 //! [`AXIS_SNAP_DEG`] of a world axis is taken to be that axis exactly; otherwise the mean itself is
-//! used. Measured: on the HoloLens sample the mean camera up is 20° from +y (the wearer looks down),
-//! on the synthetic rooms within 5° of +z (single frames up to 22° off).
+//! used. Measured: on the HoloLens sample the mean camera up is 20° from +y (the wearer looks down;
+//! single frames 5–35° off), on the synthetic rooms within 5° of +z (single frames up to 22° off).
 
 use super::Pose;
 use glam::DVec3;

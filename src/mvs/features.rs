@@ -32,7 +32,7 @@ pub struct FrameFeatures {
 }
 
 /// Grey value (0–255) of an RGB pixel (Rec. 601 luma).
-fn luma(p: &image::Rgb<u8>) -> f32 {
+pub fn luma(p: &image::Rgb<u8>) -> f32 {
     0.299 * f32::from(p.0[0]) + 0.587 * f32::from(p.0[1]) + 0.114 * f32::from(p.0[2])
 }
 

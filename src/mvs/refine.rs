@@ -70,24 +70,10 @@ const FINE_OFFSETS: [f32; 7] = [-0.75, -0.5, -0.25, 0.0, 0.25, 0.5, 0.75];
 const CENTRE: usize = 3;
 
 impl Aggregator {
-    /// Aggregated costs of up to [`LANES`] candidates per pixel; `cost(i, lane)` is lane `lane`'s raw
-    /// cost at pixel i (lanes past `lanes` stay 0).
-    fn aggregate(
-        &self,
-        n: usize,
-        lanes: usize,
-        cost: impl Fn(usize, usize) -> f32 + Sync,
-    ) -> Vec<Lane> {
-        let mut slice: Vec<Lane> = (0..n)
-            .into_par_iter()
-            .map(|i| {
-                let mut c = [0.0f32; LANES];
-                for (l, v) in c.iter_mut().enumerate().take(lanes) {
-                    *v = cost(i, l);
-                }
-                c
-            })
-            .collect();
+    /// Aggregated costs of up to [`LANES`] candidates per pixel; `costs(i)` is pixel i's raw cost of
+    /// every lane (lanes past the candidates 0).
+    fn aggregate(&self, n: usize, costs: impl Fn(usize) -> Lane + Sync) -> Vec<Lane> {
+        let mut slice: Vec<Lane> = (0..n).into_par_iter().map(&costs).collect();
         self.weights
             .filter_weighted_lanes(&mut slice, &self.confidence, &self.norm);
         slice
@@ -102,8 +88,12 @@ impl Aggregator {
         lanes: usize,
         candidate: impl Fn(usize, usize) -> Vec3 + Sync,
     ) -> Vec<Lane> {
-        self.aggregate(rays.len(), lanes, |i, l| {
-            hypothesis_cost(curves, i, -candidate(i, l).dot(rays[i]))
+        self.aggregate(rays.len(), |i| {
+            let mut c = [0.0f32; LANES];
+            for (l, v) in c.iter_mut().enumerate().take(lanes) {
+                *v = hypothesis_cost(curves, i, -candidate(i, l).dot(rays[i]));
+            }
+            c
         })
     }
 
@@ -116,33 +106,27 @@ impl Aggregator {
         lanes: usize,
         candidate: impl Fn(usize, usize) -> Vec3 + Sync,
     ) -> Vec<Lane> {
-        let mut slice: Vec<Lane> = (0..rays.len())
-            .into_par_iter()
-            .map(|i| {
-                let s: Lane = std::array::from_fn(|l| {
-                    if l < lanes {
-                        -candidate(i, l).dot(rays[i])
-                    } else {
-                        0.0
-                    }
-                });
-                let mut c = [0.0f32; LANES];
-                exact(i, &s[..lanes], &mut c[..lanes]);
-                for (c, &s) in c.iter_mut().zip(&s).take(lanes) {
-                    *c = if s <= 0.0 {
-                        OUT_OF_RANGE_COST
-                    } else if *c < super::cost::INVALID_THRESHOLD {
-                        *c
-                    } else {
-                        UNSEEN_COST
-                    };
+        self.aggregate(rays.len(), |i| {
+            let s: Lane = std::array::from_fn(|l| {
+                if l < lanes {
+                    -candidate(i, l).dot(rays[i])
+                } else {
+                    0.0
                 }
-                c
-            })
-            .collect();
-        self.weights
-            .filter_weighted_lanes(&mut slice, &self.confidence, &self.norm);
-        slice
+            });
+            let mut c = [0.0f32; LANES];
+            exact(i, &s[..lanes], &mut c[..lanes]);
+            for (c, &s) in c.iter_mut().zip(&s).take(lanes) {
+                *c = if s <= 0.0 {
+                    OUT_OF_RANGE_COST
+                } else if *c < super::cost::INVALID_THRESHOLD {
+                    *c
+                } else {
+                    UNSEEN_COST
+                };
+            }
+            c
+        })
     }
 }
 
@@ -258,8 +242,7 @@ fn fit_local_planes(
     let (w, h) = (guide.width() as i32, guide.height() as i32);
     let g = guide.as_slice();
     let inv: Vec<f32> = planes.iter().zip(rays).map(|(p, r)| -p.dot(*r)).collect();
-    // Edge-aware weights by |Δgrey| in whole grey levels: no exp per tap.
-    let weight_lut: [f32; 256] = std::array::from_fn(|d| (-(d as f32) / gamma).exp());
+    let weight = super::upsample::RangeWeights::new(gamma);
     let fitted: Vec<Vec3> = (0..planes.len())
         .into_par_iter()
         .map(|i| {
@@ -281,7 +264,7 @@ fn fit_local_planes(
                     if s <= 0.0 || (s - s0).abs() > FIT_DEPTH_GATE * s0 {
                         continue;
                     }
-                    let wt = weight_lut[((g[j] - g[i]).abs() as usize).min(255)];
+                    let wt = weight.at(g[j] - g[i]);
                     let r = rays[j];
                     let ra = r.to_array();
                     for (row, ar) in a.iter_mut().zip(ra) {

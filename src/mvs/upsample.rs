@@ -13,6 +13,24 @@ use rayon::prelude::*;
 /// Depths beyond this are reported invalid (0), metres.
 pub const MAX_DEPTH_M: f32 = 20.0;
 
+/// Edge-aware weights `exp(−|Δg|/σ_r)` tabulated by |Δgrey| in whole grey levels (0–255), so the
+/// per-pixel loops need no `exp`.
+#[derive(Debug, Clone)]
+pub struct RangeWeights([f32; 256]);
+
+impl RangeWeights {
+    /// The table for range scale `sigma_r` (grey levels).
+    pub fn new(sigma_r: f32) -> Self {
+        Self(std::array::from_fn(|d| (-(d as f32) / sigma_r).exp()))
+    }
+
+    /// The weight of a grey-level difference.
+    #[inline]
+    pub fn at(&self, difference: f32) -> f32 {
+        self.0[(difference.abs() as usize).min(255)]
+    }
+}
+
 /// Where each output pixel reads the low-resolution grid (one axis): the first of its two taps and
 /// the bilinear weight of the second.
 fn taps_along(n_hi: usize, n_lo: usize, factor: f32) -> Vec<(usize, f32)> {
@@ -25,45 +43,71 @@ fn taps_along(n_hi: usize, n_lo: usize, factor: f32) -> Vec<(usize, f32)> {
         .collect()
 }
 
-/// The joint-bilateral blend of the 2×2 low-resolution planes around one output pixel with guide
-/// value `g`: bilinear × range × confidence weights. Returns the plane and the bilinear confidence.
-#[inline]
-#[allow(clippy::too_many_arguments)]
-fn blend(
-    planes: &[Vec3],
-    confidence: &[f32],
-    gl: &[f32],
-    range_lut: &[f32; 256],
-    i: usize,
-    (x_step, y_step): (usize, usize),
-    (fx, fy): (f32, f32),
-    g: f32,
-) -> (Vec3, f32) {
-    let taps = [
-        (i, (1.0 - fx) * (1.0 - fy)),
-        (i + x_step, fx * (1.0 - fy)),
-        (i + y_step, (1.0 - fx) * fy),
-        (i + y_step + x_step, fx * fy),
-    ];
-    let (mut acc, mut wsum, mut conf) = (Vec3::ZERO, 0.0f32, 0.0f32);
-    for (j, spatial) in taps {
-        let range = range_lut[((g - gl[j]).abs() as usize).min(255)];
-        let wgt = spatial * range * (confidence[j] + 0.05) + 1e-9;
-        acc += planes[j] * wgt;
-        wsum += wgt;
-        conf += confidence[j] * spatial;
+/// The joint-bilateral upsampling of low-resolution planes to a `width × height` grid `factor`
+/// times finer: per output pixel, the 2×2 low-resolution samples around it blended with bilinear ×
+/// range × confidence weights, the range term comparing the pixel's guide value with each
+/// sample's low-resolution guide value.
+struct Blender<'a> {
+    planes: &'a [Vec3],
+    confidence: &'a [f32],
+    guide_lo: &'a [f32],
+    width_lo: usize,
+    range: RangeWeights,
+    columns: Vec<(usize, f32)>,
+    rows: Vec<(usize, f32)>,
+    /// Index steps to the right and lower neighbour (0 on a one-pixel-wide or -high grid).
+    steps: (usize, usize),
+}
+
+impl<'a> Blender<'a> {
+    fn new(
+        planes: &'a [Vec3],
+        confidence: &'a [f32],
+        guide_lo: &'a Raster<f32>,
+        (width, height): (usize, usize),
+        factor: u32,
+        sigma_r: f32,
+    ) -> Self {
+        let (wl, hl) = (guide_lo.width() as usize, guide_lo.height() as usize);
+        let f = factor.max(1) as f32;
+        Self {
+            planes,
+            confidence,
+            guide_lo: guide_lo.as_slice(),
+            width_lo: wl,
+            range: RangeWeights::new(sigma_r),
+            columns: taps_along(width, wl, f),
+            rows: taps_along(height, hl, f),
+            steps: (usize::from(wl > 1), if hl > 1 { wl } else { 0 }),
+        }
     }
-    (acc / wsum, conf)
+
+    /// The blended plane at output pixel (xh, yh) with guide value `g`, and the bilinear confidence.
+    #[inline]
+    fn at(&self, xh: usize, yh: usize, g: f32) -> (Vec3, f32) {
+        let ((x0, fx), (y0, fy)) = (self.columns[xh], self.rows[yh]);
+        let i = y0 * self.width_lo + x0;
+        let (x_step, y_step) = self.steps;
+        let taps = [
+            (i, (1.0 - fx) * (1.0 - fy)),
+            (i + x_step, fx * (1.0 - fy)),
+            (i + y_step, (1.0 - fx) * fy),
+            (i + y_step + x_step, fx * fy),
+        ];
+        let (mut acc, mut wsum, mut conf) = (Vec3::ZERO, 0.0f32, 0.0f32);
+        for (j, spatial) in taps {
+            let c = self.confidence[j];
+            let wgt = spatial * self.range.at(g - self.guide_lo[j]) * (c + 0.05) + 1e-9;
+            acc += self.planes[j] * wgt;
+            wsum += wgt;
+            conf += c * spatial;
+        }
+        (acc / wsum, conf)
+    }
 }
 
-/// Range weights by |Δgrey| in whole grey levels: no exp in the per-pixel loops.
-fn range_weights(sigma_r: f32) -> [f32; 256] {
-    std::array::from_fn(|d| (-(d as f32) / sigma_r).exp())
-}
-
-/// Upsamples per-pixel planes and confidence by an integer `factor`: each output pixel blends the
-/// 2×2 low-resolution samples around its position with bilinear × range × confidence weights (range
-/// from the full-resolution guide against each sample's low-resolution guide value).
+/// Upsamples per-pixel planes and confidence by an integer `factor`, guided by `guide_hi`
+/// ([`Blender`]).
 pub fn upsample_planes(
     planes: &[Vec3],
     confidence: &[f32],
@@ -72,37 +116,25 @@ pub fn upsample_planes(
     factor: u32,
     sigma_r: f32,
 ) -> (Raster<[f32; 3]>, Raster<f32>) {
-    let (wl, hl) = (guide_lo.width() as usize, guide_lo.height() as usize);
     let (wh, hh) = (guide_hi.width() as usize, guide_hi.height() as usize);
-    let f = factor.max(1) as f32;
-    let gl = guide_lo.as_slice();
-    let gh = guide_hi.as_slice();
-    let range_lut = range_weights(sigma_r);
-    let columns = taps_along(wh, wl, f);
-    let rows = taps_along(hh, hl, f);
-    let steps = (usize::from(wl > 1), if hl > 1 { wl } else { 0 });
+    let blender = Blender::new(planes, confidence, guide_lo, (wh, hh), factor, sigma_r);
     let mut out_p = vec![[0.0f32; 3]; wh * hh];
     let mut out_c = vec![0.0f32; wh * hh];
     out_p
         .par_chunks_mut(wh)
         .zip(out_c.par_chunks_mut(wh))
-        .zip(&rows)
+        .zip(guide_hi.as_slice().par_chunks(wh))
         .enumerate()
-        .for_each(|(yh, ((row_p, row_c), &(y0, fy)))| {
-            for (xh, &(x0, fx)) in columns.iter().enumerate() {
-                let g = gh[yh * wh + xh];
-                let (p, c) = blend(
-                    planes,
-                    confidence,
-                    gl,
-                    &range_lut,
-                    y0 * wl + x0,
-                    steps,
-                    (fx, fy),
-                    g,
-                );
-                row_p[xh] = p.to_array();
-                row_c[xh] = c;
+        .for_each(|(yh, ((row_p, row_c), guide))| {
+            for (xh, ((p, c), &g)) in row_p
+                .iter_mut()
+                .zip(row_c.iter_mut())
+                .zip(guide)
+                .enumerate()
+            {
+                let (plane, conf) = blender.at(xh, yh, g);
+                *p = plane.to_array();
+                *c = conf;
             }
         });
     let size_ok = "sizes from the guide";
@@ -113,10 +145,9 @@ pub fn upsample_planes(
 }
 
 /// The pixel-planar depth of the full-resolution image straight from the working-resolution planes:
-/// each pixel's plane is the joint-bilateral blend of [`upsample_planes`] guided by the pixel's grey
-/// value (Rec. 601 luma of `rgb`), and its depth `D = −1 / (pᵀ K⁻¹ x̃)` as in
-/// [`depth_from_planes`]. One pass, without storing the full-resolution planes that nothing
-/// downstream reads.
+/// each pixel's plane is the blend of [`upsample_planes`] guided by the pixel's grey value
+/// ([`super::features::luma`] of `rgb`), and its depth `D = −1 / (pᵀ K⁻¹ x̃)`. One pass, without
+/// storing the full-resolution planes that nothing downstream reads.
 pub fn upsample_depth(
     planes: &[Vec3],
     confidence: &[f32],
@@ -126,38 +157,20 @@ pub fn upsample_depth(
     factor: u32,
     sigma_r: f32,
 ) -> DepthMap {
-    let (wl, hl) = (guide_lo.width() as usize, guide_lo.height() as usize);
+    use image::Pixel;
     let (wh, hh) = (rgb.width() as usize, rgb.height() as usize);
-    let f = factor.max(1) as f32;
-    let gl = guide_lo.as_slice();
-    let range_lut = range_weights(sigma_r);
-    let columns = taps_along(wh, wl, f);
-    let rows = taps_along(hh, hl, f);
-    let steps = (usize::from(wl > 1), if hl > 1 { wl } else { 0 });
-    let (fx_inv, fy_inv) = ((1.0 / k.fx) as f32, (1.0 / k.fy) as f32);
-    let (cx, cy) = (k.cx as f32, k.cy as f32);
-    let ray_x: Vec<f32> = (0..wh).map(|x| (x as f32 - cx) * fx_inv).collect();
-    let raw = rgb.as_raw();
+    let blender = Blender::new(planes, confidence, guide_lo, (wh, hh), factor, sigma_r);
+    // K⁻¹ x̃ is (ray_x[x], ray_y[y], 1) for a pinhole without skew.
+    let ray_x: Vec<f32> = (0..wh).map(|x| k.ray(x as f64, 0.0).x as f32).collect();
     let mut out = vec![0.0f32; wh * hh];
     out.par_chunks_mut(wh)
-        .zip(&rows)
+        .zip(rgb.as_raw().par_chunks(wh * 3))
         .enumerate()
-        .for_each(|(yh, (row, &(y0, fy)))| {
-            let ray_y = (yh as f32 - cy) * fy_inv;
-            let px = &raw[yh * wh * 3..(yh + 1) * wh * 3];
-            for (xh, (&(x0, fx), d)) in columns.iter().zip(row.iter_mut()).enumerate() {
-                let c = &px[xh * 3..xh * 3 + 3];
-                let g = 0.299 * f32::from(c[0]) + 0.587 * f32::from(c[1]) + 0.114 * f32::from(c[2]);
-                let (p, _) = blend(
-                    planes,
-                    confidence,
-                    gl,
-                    &range_lut,
-                    y0 * wl + x0,
-                    steps,
-                    (fx, fy),
-                    g,
-                );
+        .for_each(|(yh, (row, px))| {
+            let ray_y = k.ray(0.0, yh as f64).y as f32;
+            for (xh, (d, c)) in row.iter_mut().zip(px.chunks_exact(3)).enumerate() {
+                let g = super::features::luma(image::Rgb::from_slice(c));
+                let (p, _) = blender.at(xh, yh, g);
                 *d = planar_depth(p, Vec3::new(ray_x[xh], ray_y, 1.0));
             }
         });
@@ -236,8 +249,7 @@ mod tests {
             image::Rgb([v, v, v])
         });
         let hi = Raster::from_fn(32, 24, |x, y| {
-            let v = f32::from(rgb.get_pixel(x, y).0[0]);
-            0.299 * v + 0.587 * v + 0.114 * v
+            super::super::features::luma(rgb.get_pixel(x, y))
         });
         let k = Intrinsics::new(30.0, 30.0, 15.5, 11.5, 32, 24).unwrap();
         let (up, _) = upsample_planes(&planes, &conf, &lo, &hi, 4, 10.0);

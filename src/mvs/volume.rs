@@ -247,7 +247,7 @@ const SOFTMIN_CUTOFF: f32 = 20.0;
 /// loop over lanes vectorises (the library `exp` is a call per value): `eˣ = 2ⁿ·2ᶠ` with n the
 /// nearest integer to x·log₂e, |f| ≤ ½ and 2ᶠ by its degree-5 Taylor polynomial.
 #[inline(always)]
-pub fn exp_approx(x: f32) -> f32 {
+fn exp_approx(x: f32) -> f32 {
     let t = x.max(-87.0) * std::f32::consts::LOG2_E;
     let n = (t + 0.5).floor();
     let f = (t - n) * std::f32::consts::LN_2;
@@ -516,7 +516,7 @@ mod tests {
     }
 
     #[test]
-    fn block_pushes_equal_single_pushes() {
+    fn block_pushes_give_the_closed_form_softmin() {
         let hyps: Vec<Vec3> = (0..11)
             .map(|i| Vec3::new(i as f32 * 0.1, -0.05 * i as f32, -0.5))
             .collect();
@@ -534,15 +534,28 @@ mod tests {
             0.4,
         ];
         let t = 0.01;
-        let (mut single, mut blocks) = (Softmin::default(), Softmin::default());
-        for (c, p) in costs.iter().zip(&hyps) {
-            single.push(*c, *p, t);
+        // Σ wⱼ pⱼ / Σ wⱼ with wⱼ = exp(−(cⱼ − min c)/T) over the finite costs, in f64.
+        let best = 0.09f64;
+        let (mut w_sum, mut wc_sum, mut p_sum) = (0.0f64, 0.0f64, glam::DVec3::ZERO);
+        for (c, p) in costs.iter().zip(&hyps).filter(|(c, _)| c.is_finite()) {
+            let w = (-(f64::from(*c) - best) / t).exp();
+            w_sum += w;
+            wc_sum += w * f64::from(*c);
+            p_sum += p.as_dvec3() * w;
         }
+        let expected_p = (p_sum / w_sum).as_vec3();
+        let entropy = (wc_sum / w_sum - best) / t + w_sum.ln();
+        let expected_conf = (1.0 - entropy / 11f64.ln()) as f32;
+        let mut blocks = Softmin::default();
         for (c, p) in costs.chunks(LANES).zip(hyps.chunks(LANES)) {
-            blocks.push_block(c, p, t);
+            blocks.push_block(c, p, t as f32);
         }
-        let (x, y) = (single.finish(11, t), blocks.finish(11, t));
-        assert!((x.0 - y.0).length() < 1e-5 && (x.1 - y.1).abs() < 1e-5);
+        let (p, conf) = blocks.finish(11, t as f32);
+        assert!((p - expected_p).length() < 1e-5, "{p:?} vs {expected_p:?}");
+        assert!(
+            (conf - expected_conf).abs() < 1e-4,
+            "{conf} vs {expected_conf}"
+        );
     }
 
     #[test]
