@@ -121,6 +121,31 @@ impl CostCurves {
         (c < INVALID_THRESHOLD).then_some(c)
     }
 
+    /// Replaces the unseen levels of every curve (at least two levels seen) by the mean of its seen
+    /// levels. A fixed cost for unseen levels is not neutral: on a textureless surface every seen
+    /// level costs little, so near hypotheses that leave the source images (large parallax at the
+    /// image border) lost to far ones that stay in view. The curve's own mean neither wins nor
+    /// loses against the levels that were measured.
+    pub fn fill_unseen_with_mean(&mut self) {
+        let l = self.levels.count;
+        self.data.par_chunks_mut(l).for_each(|curve| {
+            let (mut sum, mut n) = (0.0f32, 0.0f32);
+            for &c in curve.iter() {
+                let seen = c < INVALID_THRESHOLD;
+                sum += if seen { c } else { 0.0 };
+                n += if seen { 1.0 } else { 0.0 };
+            }
+            if n >= 2.0 && n < l as f32 {
+                let mean = sum / n;
+                for c in curve.iter_mut() {
+                    if *c >= INVALID_THRESHOLD {
+                        *c = mean;
+                    }
+                }
+            }
+        });
+    }
+
     /// Averages `factor × factor` blocks of pixels (valid levels only), for the coarse volume.
     pub fn pooled(&self, factor: u32) -> CostCurves {
         let f = factor.max(1) as usize;
@@ -419,6 +444,39 @@ mod tests {
         assert_eq!(bilinear(&r, 0.25, 0.0), Some(0.25));
         assert_eq!(bilinear(&r, -0.01, 0.0), None);
         assert_eq!(bilinear(&r, 0.0, 1.01), None);
+    }
+
+    #[test]
+    fn unseen_levels_take_the_mean_of_the_seen_ones() {
+        let levels = InverseDepthLevels::new(0.5, 10.0, 4);
+        let mut curves = CostCurves {
+            width: 3,
+            height: 1,
+            levels,
+            data: vec![
+                0.2,
+                INVALID_COST,
+                0.4,
+                0.9, // mean of the seen: 0.5
+                INVALID_COST,
+                0.3,
+                INVALID_COST,
+                INVALID_COST, // one seen level: no mean
+                0.1,
+                0.2,
+                0.3,
+                0.4, // all seen: unchanged
+            ],
+            inv_step: 1.0 / levels.step,
+        };
+        curves.fill_unseen_with_mean();
+        let want = [0.2, 0.5, 0.4, 0.9];
+        for (got, want) in curves.data[..4].iter().zip(want) {
+            assert!((got - want).abs() < 1e-6, "{got} vs {want}");
+        }
+        assert_eq!(curves.data[4], INVALID_COST);
+        assert_eq!(curves.data[6], INVALID_COST);
+        assert_eq!(&curves.data[8..], &[0.1, 0.2, 0.3, 0.4]);
     }
 
     #[test]

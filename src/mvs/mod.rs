@@ -86,7 +86,7 @@ pub enum MvsError {
 /// Settings of the training-free sweep. Defaults were chosen by measurement (see the module docs of
 /// `docs/MVS.md`).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct MvsConfig {
     /// Working resolution is `1 / work_scale` of the image. By default 4 (160×120 at 640×480).
     pub work_scale: u32,
@@ -378,7 +378,8 @@ impl Matcher for SweepMatcher {
             })
             .collect();
         let curves = cost::cost_curves(&tf, &warps, self.levels());
-        let pooled = curves.pooled(cfg.volume_pool);
+        let mut pooled = curves.pooled(cfg.volume_pool);
+        pooled.fill_unseen_with_mean();
         timings.cost_volume_ms = ms_since(t);
 
         // 3. Every slanted hypothesis on the pooled grid, edge-aware aggregation, soft-argmax.

@@ -14,8 +14,10 @@ use rayon::prelude::*;
 /// Cost of a hypothesis at a pixel where it gives no depth inside the sweep's range (behind the
 /// camera, nearer than `near`, farther than `far`): such hypotheses must lose.
 pub const OUT_OF_RANGE_COST: f32 = 2.0;
-/// Cost where the depth is in range but no source sees the point: uninformative, the typical cost
-/// of a mismatch, so it neither wins nor loses by itself.
+/// Cost where the depth is in range but no source sees the point and the curve has no seen levels
+/// to stand in for it (the volume's curves are filled with their own mean first,
+/// [`super::cost::CostCurves::fill_unseen_with_mean`]; refinement's exact costs use this): the
+/// typical cost of a mismatch.
 pub const UNSEEN_COST: f32 = 0.8;
 
 /// Edge-aware smoothing weights of a guide image for the recursive (domain-transform) filter:
