@@ -41,6 +41,7 @@ fn patch(
         points,
         median_depth_m: 2.5,
         camera,
+        up: Some(DVec3::Z),
     }
 }
 

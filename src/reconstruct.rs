@@ -23,7 +23,7 @@ use serde::{Deserialize, Serialize};
 
 /// Reconstruction settings.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct ReconstructConfig {
     /// World up direction, when it is known. `None` (the default) estimates it from the camera
     /// trajectory ([`UpEstimator`]: the mean camera up, snapped to a world axis within 30°) — over
@@ -96,6 +96,8 @@ pub struct Reconstruction {
     pub depth: DepthMap,
     /// Candidate regions rejected as non-planar.
     pub rejected_nonplanar: usize,
+    /// The world up (unit) that classes and snapping used, `None` where it was unknown.
+    pub world_up: Option<DVec3>,
 }
 
 struct Candidate {
@@ -573,6 +575,7 @@ fn reconstruct_with_up(
         scale: det.scale,
         depth,
         rejected_nonplanar,
+        world_up,
     }
 }
 

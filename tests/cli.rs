@@ -87,6 +87,30 @@ fn convert_then_info_round_trips_and_bad_paths_fail_cleanly() {
 }
 
 #[test]
+fn a_misspelt_setting_in_a_config_file_is_an_error_naming_it() {
+    let tmp = crate::util::tempdir();
+    let cfg = tmp.path().join("mvs.json");
+    std::fs::write(&cfg, r#"{"aggregation_iteration": 3}"#).unwrap();
+    let rec = repo().join("recordings/hololens_000");
+    let o = planemvs(&[
+        "eval",
+        rec.to_str().unwrap(),
+        "--stage",
+        "mvs",
+        "--frames",
+        "1",
+        "--mvs-config",
+        cfg.to_str().unwrap(),
+    ]);
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("mvs.json") && err.contains("aggregation_iteration"),
+        "{err}"
+    );
+}
+
+#[test]
 fn eval_stage_map_reports_the_map_object_on_the_bundled_synthetic_room() {
     let rec = repo().join("recordings/synth_room1");
     let v = json(&planemvs(&[

@@ -72,7 +72,7 @@ pub trait Detector: Send + Sync {
 
 /// Settings of the region detector.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct RegionConfig {
     /// Detector grid is `1/scale` of the image. By default 4 (the MVS working resolution).
     pub scale: u32,

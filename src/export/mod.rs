@@ -164,6 +164,7 @@ mod tests {
                 points: points.clone(),
                 median_depth_m: 1.5,
                 camera: DVec3::new(f as f64 * 0.2, 0.0, 1.5),
+                up: None,
             }]);
         }
         map

@@ -35,7 +35,7 @@ use std::collections::{BTreeMap, VecDeque};
 
 /// Fusion settings.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct FusionConfig {
     /// Side of an extent cell, m.
     pub cell_m: f64,
@@ -84,6 +84,11 @@ pub struct FusionConfig {
     pub min_component_cells: usize,
     /// Polygon simplification tolerance, cells.
     pub simplify_cells: f64,
+    /// Where the observations know the world up, a plane whose fitted normal lies within this many
+    /// degrees of vertical or horizontal is fitted with its normal held level or upright (indoor
+    /// surfaces mostly are, and the depth errors of single frames, correlated along a wall, tilt an
+    /// unconstrained fit by several degrees). 0 turns it off.
+    pub gravity_snap_deg: f64,
 }
 
 impl Default for FusionConfig {
@@ -109,6 +114,7 @@ impl Default for FusionConfig {
             min_hits: 1,
             min_component_cells: 6,
             simplify_cells: 0.75,
+            gravity_snap_deg: 15.0,
         }
     }
 }
@@ -203,19 +209,58 @@ impl Moments {
     }
 
     /// The TLS plane (normal oriented like `like`) and the per-weight eigenvalues, ascending.
-    fn fit(&self, like: DVec3) -> Option<(WorldPlane, [f64; 3])> {
+    /// With `gravity = Some((up, snap))`, a normal within `snap` (radians) of ±up is replaced by
+    /// ±up, and one within `snap` of the horizontal plane by the best normal inside that plane;
+    /// the smallest eigenvalue is then the variance along the constrained normal.
+    fn fit(&self, like: DVec3, gravity: Option<(DVec3, f64)>) -> Option<(WorldPlane, [f64; 3])> {
         if self.w <= 0.0 {
             return None;
         }
         let c = self.scatter.map(|row| row.map(|v| v / self.w));
-        let (values, vectors) = symmetric_eigen3(c);
+        let (mut values, vectors) = symmetric_eigen3(c);
         if !(values[2].is_finite() && values[1] > 1e-10) {
             return None;
         }
-        let n = vectors[0].try_normalize()?;
+        let mut n = vectors[0].try_normalize()?;
+        if let Some(m) = gravity.and_then(|(up, snap)| snapped_normal(&c, n, up, snap)) {
+            n = m;
+            values[0] = quadratic_form(&c, n).max(0.0);
+        }
         let plane = WorldPlane::new(n, -n.dot(self.mean))?.oriented_like(like);
         Some((plane, values))
     }
+}
+
+/// `vᵀ C v`.
+fn quadratic_form(c: &[[f64; 3]; 3], v: DVec3) -> f64 {
+    let v = v.to_array();
+    (0..3)
+        .map(|i| (0..3).map(|j| v[i] * c[i][j] * v[j]).sum::<f64>())
+        .sum()
+}
+
+/// The gravity-constrained normal of a plane whose TLS normal `n` lies within `snap` radians of
+/// ±`up` (then ±`up`) or of the horizontal plane (then the horizontal direction of least
+/// variance of the scatter `c`); `None` for other planes.
+fn snapped_normal(c: &[[f64; 3]; 3], n: DVec3, up: DVec3, snap: f64) -> Option<DVec3> {
+    let cos_up = n.dot(up);
+    if cos_up.abs() > snap.cos() {
+        return Some(up * cos_up.signum());
+    }
+    if cos_up.abs() >= snap.sin() {
+        return None;
+    }
+    // Least variance over the unit directions a·cos θ + b·sin θ in the horizontal plane: the
+    // smaller eigenvector of the 2×2 restriction of C.
+    let a = (n - up * cos_up).try_normalize()?;
+    let b = up.cross(a);
+    let (caa, cbb, cab) = (
+        quadratic_form(c, a),
+        quadratic_form(c, b),
+        (quadratic_form(c, a + b) - quadratic_form(c, a - b)) / 4.0,
+    );
+    let theta = 0.5 * (2.0 * cab).atan2(caa - cbb) + std::f64::consts::FRAC_PI_2;
+    Some(a * theta.cos() + b * theta.sin())
 }
 
 /// One persistent plane of the map.
@@ -256,6 +301,8 @@ pub struct GlobalPlane {
     last_frame: u64,
     /// Frames whose depth saw through the plane, minus frames that saw it (floored at 0).
     see_through_balance: u32,
+    /// World up of its latest observation that knew one.
+    up: Option<DVec3>,
 }
 
 impl GlobalPlane {
@@ -888,6 +935,7 @@ impl PlaneMap {
                 voxels: Vec::new(),
                 last_frame: self.frames,
                 see_through_balance: 0,
+                up: obs.up,
             },
         );
         self.expiry.push_back((self.frames, id));
@@ -947,7 +995,8 @@ impl PlaneMap {
         plane.view_span_m = plane
             .view_span_m
             .max(plane.first_camera.distance(obs.camera));
-        Self::refit(plane);
+        plane.up = obs.up.or(plane.up);
+        Self::refit(plane, self.config.gravity_snap_deg);
         let mut last_cell = None;
         for p in &obs.points {
             let cell = plane.extent.cell_of(*p);
@@ -960,8 +1009,14 @@ impl PlaneMap {
         }
     }
 
-    fn refit(plane: &mut GlobalPlane) {
-        if let Some((fit, values)) = plane.moments.fit(plane.plane.normal) {
+    /// Refits the plane to its moments (gravity-constrained within `snap_deg` where its up is
+    /// known) and keeps the extent's basis close to it.
+    fn refit(plane: &mut GlobalPlane, snap_deg: f64) {
+        let gravity = plane
+            .up
+            .filter(|_| snap_deg > 0.0)
+            .map(|up| (up, snap_deg.to_radians()));
+        if let Some((fit, values)) = plane.moments.fit(plane.plane.normal, gravity) {
             plane.plane = fit;
             plane.spread_m = values[0].max(0.0).sqrt();
             plane.tilt_spread_rad = (values[0].max(0.0) / values[1]).sqrt().atan();
@@ -1014,7 +1069,8 @@ impl PlaneMap {
         k.view_span_m = k
             .view_span_m
             .max(g.view_span_m + k.first_camera.distance(g.first_camera));
-        Self::refit(k);
+        k.up = k.up.or(g.up);
+        Self::refit(k, self.config.gravity_snap_deg);
         for (cell, hits) in g.extent.cells() {
             let c = k.extent.cell_of(g.extent.cell_centre(cell));
             Self::add_cell(&mut self.index, &self.config, k, c, hits);
@@ -1101,6 +1157,7 @@ mod tests {
             points,
             median_depth_m: depth,
             camera: DVec3::new(frame_id as f64 * 0.2, 0.0, 1.0),
+            up: None,
         }
     }
 
@@ -1132,6 +1189,72 @@ mod tests {
                 assert!((all.scatter[i][j] - parts.scatter[i][j]).abs() < 1e-9);
             }
         }
+    }
+
+    #[test]
+    fn the_gravity_constrained_fit_holds_near_level_and_upright_normals_and_leaves_slanted_ones() {
+        // Sightings of one plane whose normal is `tilt_deg` off the wall normal −y towards +z, with
+        // the world up +z known (snap 15°) or not.
+        let fused = |tilt_deg: f64, up: Option<DVec3>| {
+            let t = tilt_deg.to_radians();
+            let normal = DVec3::new(0.0, -t.cos(), t.sin());
+            let mut map = PlaneMap::new(config());
+            for f in 0..3 {
+                let mut o = rect_obs(f, normal, DVec3::new(0.0, 2.0, 0.0), (3.0, 2.0), 0.0, 2.0);
+                o.up = up;
+                map.integrate(&[o]);
+            }
+            let planes: Vec<&GlobalPlane> = map.planes().collect();
+            assert_eq!(planes.len(), 1);
+            planes[0].plane.normal
+        };
+        // 5° off upright: held upright, azimuth kept (−y).
+        let n = fused(5.0, Some(DVec3::Z));
+        assert!(n.z.abs() < 1e-9 && (n.y.abs() - 1.0).abs() < 1e-9, "{n}");
+        // Without an up the fit keeps the tilt.
+        let n = fused(5.0, None);
+        assert!((n.z.abs() - 5f64.to_radians().sin()).abs() < 1e-6, "{n}");
+        // 80° off upright is 10° off level: held level.
+        let n = fused(80.0, Some(DVec3::Z));
+        assert!((n.z.abs() - 1.0).abs() < 1e-9, "{n}");
+        // 40° is neither: unchanged.
+        let n = fused(40.0, Some(DVec3::Z));
+        assert!((n.z.abs() - 40f64.to_radians().sin()).abs() < 1e-6, "{n}");
+    }
+
+    #[test]
+    fn the_upright_normal_is_the_horizontal_direction_of_least_variance() {
+        // Scatter of a wall rotated 30° about +z (normal (cos 30°, sin 30°, 0) has variance 0.01),
+        // seen with a TLS normal tilted 8° up: the constrained normal is the wall's own.
+        let a = 30f64.to_radians();
+        let (n, t) = (
+            DVec3::new(a.cos(), a.sin(), 0.0),
+            DVec3::new(-a.sin(), a.cos(), 0.0),
+        );
+        let mut c = [[0.0; 3]; 3];
+        for (v, var) in [(n, 0.01), (t, 2.0), (DVec3::Z, 1.0)] {
+            let v = v.to_array();
+            for i in 0..3 {
+                for j in 0..3 {
+                    c[i][j] += var * v[i] * v[j];
+                }
+            }
+        }
+        let tilted = (n + DVec3::Z * 8f64.to_radians().tan()).normalize_or_zero();
+        let got = snapped_normal(&c, tilted, DVec3::Z, 15f64.to_radians()).unwrap();
+        assert!(got.dot(n).abs() > 1.0 - 1e-12, "{got}");
+        assert!((quadratic_form(&c, got) - 0.01).abs() < 1e-12);
+        // Within 15° of level: +z; neither level nor upright: none.
+        let level = DVec3::new(0.1, 0.0, 1.0).normalize_or_zero();
+        assert_eq!(
+            snapped_normal(&c, level, DVec3::Z, 15f64.to_radians()),
+            Some(DVec3::Z)
+        );
+        let slanted = DVec3::new(1.0, 0.0, 1.0).normalize_or_zero();
+        assert_eq!(
+            snapped_normal(&c, slanted, DVec3::Z, 15f64.to_radians()),
+            None
+        );
     }
 
     #[test]

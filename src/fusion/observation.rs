@@ -12,7 +12,7 @@ use serde::{Deserialize, Serialize};
 
 /// What turns a reconstructed plane into an observation.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct ObserveConfig {
     /// Mask pixels farther than this are not used (stereo depth error grows with depth²), m.
     /// By default 5 (8 measured worse on 300-frame synthetic rooms: planes reaching out of the room).
@@ -62,6 +62,8 @@ pub struct PlaneObservation {
     pub median_depth_m: f64,
     /// Camera centre of the frame, world.
     pub camera: DVec3,
+    /// World up (unit) as the frame's reconstruction knew it, `None` where unknown.
+    pub up: Option<DVec3>,
 }
 
 /// The observations of one frame's reconstruction; `pixel_depth` is the frame's pixel-planar MVS
@@ -137,6 +139,7 @@ pub fn observe(
             weights,
             median_depth_m,
             camera,
+            up: rec.world_up,
         });
     }
     out

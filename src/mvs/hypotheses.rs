@@ -7,7 +7,7 @@ use serde::{Deserialize, Serialize};
 
 /// Hypothesis grid settings.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct HypothesisConfig {
     /// Values per axis. Paper: 8 (512 hypotheses).
     pub per_axis: usize,

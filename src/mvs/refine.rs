@@ -23,7 +23,7 @@ use serde::{Deserialize, Serialize};
 
 /// Refinement settings.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct RefineConfig {
     /// Residual stages. By default 0: with the 48 fronto-parallel coarse hypotheses the coarse result
     /// is already within a level, and the residual stages (which aggregate neighbours' *own* scaled
