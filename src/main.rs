@@ -75,9 +75,16 @@ enum Command {
         /// MVS settings as JSON (any subset of the fields; the rest keep their defaults).
         #[arg(long)]
         mvs_config: Option<PathBuf>,
+        /// Reconstruction settings as JSON for stages `final` and `map` (any subset of the fields).
+        #[arg(long)]
+        reconstruct_config: Option<PathBuf>,
         /// Fusion settings as JSON for stage `map` (any subset of the fields).
         #[arg(long)]
         fusion_config: Option<PathBuf>,
+        /// Source-selection settings as JSON (any subset of the fields; `--sources` sets
+        /// `max_sources`).
+        #[arg(long)]
+        select_config: Option<PathBuf>,
         /// Print one JSON object instead of a table.
         #[arg(long)]
         json: bool,
@@ -442,20 +449,25 @@ fn run(cli: Cli) -> Result<ExitCode> {
             sources,
             dump,
             mvs_config,
+            reconstruct_config,
             fusion_config,
+            select_config,
             json,
         } => {
             let seq = source.open()?;
             let mvs = read_config(mvs_config.as_deref())?;
+            let reconstruct = read_config(reconstruct_config.as_deref())?;
             let fusion = read_config(fusion_config.as_deref())?;
+            let select: planemvs::select::SelectConfig = read_config(select_config.as_deref())?;
             let options = planemvs::eval::runner::EvalOptions {
                 stage,
                 max_frames: frames,
                 select: planemvs::select::SelectConfig {
                     max_sources: sources.max(1),
-                    ..Default::default()
+                    ..select
                 },
                 mvs,
+                reconstruct,
                 fusion,
                 dump_dir: dump,
             };

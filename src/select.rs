@@ -9,6 +9,7 @@ use serde::{Deserialize, Serialize};
 
 /// Source-selection settings.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct SelectConfig {
     /// Smallest accepted baseline, metres. Paper: 0.05.
     pub min_baseline_m: f64,

@@ -89,25 +89,30 @@ fn convert_then_info_round_trips_and_bad_paths_fail_cleanly() {
 #[test]
 fn a_misspelt_setting_in_a_config_file_is_an_error_naming_it() {
     let tmp = crate::util::tempdir();
-    let cfg = tmp.path().join("mvs.json");
-    std::fs::write(&cfg, r#"{"aggregation_iteration": 3}"#).unwrap();
     let rec = repo().join("recordings/hololens_000");
-    let o = planemvs(&[
-        "eval",
-        rec.to_str().unwrap(),
-        "--stage",
-        "mvs",
-        "--frames",
-        "1",
-        "--mvs-config",
-        cfg.to_str().unwrap(),
-    ]);
-    assert!(!o.status.success());
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert!(
-        err.contains("mvs.json") && err.contains("aggregation_iteration"),
-        "{err}"
-    );
+    for (flag, key) in [
+        ("--mvs-config", "aggregation_iteration"),
+        ("--reconstruct-config", "planarity_gates"),
+        ("--fusion-config", "cell_size_m"),
+        ("--select-config", "max_baseline"),
+    ] {
+        let cfg = tmp.path().join(format!("{key}.json"));
+        std::fs::write(&cfg, format!(r#"{{"{key}": 3}}"#)).unwrap();
+        let o = planemvs(&[
+            "eval",
+            rec.to_str().unwrap(),
+            "--frames",
+            "1",
+            flag,
+            cfg.to_str().unwrap(),
+        ]);
+        assert!(!o.status.success(), "{flag}");
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(
+            err.contains(&format!("{key}.json")) && err.contains(key),
+            "{flag}: {err}"
+        );
+    }
 }
 
 #[test]

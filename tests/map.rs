@@ -13,6 +13,7 @@ fn a_300_frame_room_fuses_into_accurate_planes() {
         max_frames: None,
         select: Default::default(),
         mvs: Default::default(),
+        reconstruct: Default::default(),
         fusion: Default::default(),
         dump_dir: None,
     };

@@ -49,6 +49,8 @@ pub struct EvalOptions {
     pub select: SelectConfig,
     /// MVS settings.
     pub mvs: MvsConfig,
+    /// Reconstruction settings (stages `final` and `map`).
+    pub reconstruct: crate::reconstruct::ReconstructConfig,
     /// Fusion settings (stage `map`).
     pub fusion: crate::fusion::FusionConfig,
     /// Write per-frame PNGs (colour, depth, GT, error) here.
@@ -208,8 +210,7 @@ pub fn evaluate(
     let mut has_plane_gt = false;
     let mut detect_ms = 0.0;
     let detector = crate::detect::RegionDetector::default();
-    let mut reconstructor =
-        crate::reconstruct::Reconstructor::new(crate::reconstruct::ReconstructConfig::default());
+    let mut reconstructor = crate::reconstruct::Reconstructor::new(options.reconstruct);
     let class_of: Vec<(u16, crate::classes::PlaneClass)> = source
         .world_planes()
         .map(|p| p.iter().map(|g| (g.id, g.class)).collect())
