@@ -2,8 +2,10 @@
 //!
 //! Each [`GlobalPlane`] accumulates the weighted first and second moments of the world points of its
 //! observations; its plane is their total-least-squares fit, so the fit of two merged planes is
-//! exactly the fit of all their points, and its spread along the normal is the uncertainty. Its
-//! extent is an occupancy grid on the plane ([`extent`]).
+//! exactly the fit of all their points, and its spread along the normal is the uncertainty. Where
+//! the observations carry the world up, a fit within `gravity_snap_deg` of level or upright keeps
+//! its normal exactly so (the depth errors of single frames are correlated along a wall and tilt a
+//! free fit by several degrees). Its extent is an occupancy grid on the plane ([`extent`]).
 //!
 //! Per frame ([`PlaneMap::integrate`]): every observation looks up the planes whose cells share a
 //! voxel of a spatial hash with its points (so the cost does not grow with the map), and goes to the
