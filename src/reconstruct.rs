@@ -8,8 +8,12 @@
 //! pixel an accurate depth but a noisy orientation (≈ 10–20°), and the mean of such q's left union
 //! residuals of 4–17 % on coplanar regions, so the pooled plane is the σ-weighted least-squares
 //! plane through the pixels' inverse depths (`qᵀr = s`), whose normal equations add up when regions
-//! merge; the mean of q remains the fallback for degenerate regions. Stitching: where instance masks overlap the
-//! nearest positive plane depth wins; pixels outside every mask keep the pixel-planar depth.
+//! merge; the mean of q remains the fallback for degenerate regions. Pixels whose own cost curve was
+//! flat (textureless: MVS carried their plane in from neighbours, often from the far side of an
+//! edge) weigh little in the pooling and are left out of the planarity and merge residuals, so a
+//! blank wall or ceiling takes the plane of its matched border instead of being rejected as
+//! non-planar. Stitching: where instance masks overlap the nearest positive plane depth wins;
+//! pixels outside every mask keep the pixel-planar depth.
 
 use crate::classes::PlaneClass;
 use crate::detect::{Detections, PlaneInstance};
@@ -51,7 +55,19 @@ pub struct ReconstructConfig {
     /// small regions are noisy), unless the pixels fit the snapped plane clearly worse. 0 turns
     /// it off. By default 20.
     pub gravity_snap_deg: f32,
+    /// Pixels whose own MVS cost curve dips less than this below its mean
+    /// ([`MvsOutput::matchability_work`]: textureless, their plane was carried in from neighbours)
+    /// weigh [`UNRELIABLE_WEIGHT`] in pooling and are left out of the residual medians while at
+    /// least [`MIN_RELIABLE`] reliable pixels remain, so a textureless wall or ceiling takes the
+    /// plane of its matched border and texture. 0 turns it off. By default 0.2.
+    pub min_matchability: f32,
 }
+
+/// Pooling weight of an unreliable pixel relative to a reliable one (not 0, so that a region
+/// without any reliable pixel still pools its own planes).
+pub const UNRELIABLE_WEIGHT: f64 = 0.02;
+/// Fewest reliable pixels for a residual median over them alone.
+pub const MIN_RELIABLE: usize = 12;
 
 impl Default for ReconstructConfig {
     fn default() -> Self {
@@ -64,6 +80,7 @@ impl Default for ReconstructConfig {
             min_area: 0.004,
             mask_nms: 0.3,
             gravity_snap_deg: 20.0,
+            min_matchability: 0.2,
         }
     }
 }
@@ -259,6 +276,11 @@ fn reconstruct_with_up(
         -Vec3::from_array(*mvs.planes_work.get(xm, ym))
     };
     let ray = |x: u32, y: u32| k_grid.ray(f64::from(x), f64::from(y));
+    let (aw, ah) = mvs.matchability_work.size();
+    let reliable_at = |x: u32, y: u32| -> bool {
+        let (xm, ym) = ((x * aw / gw).min(aw - 1), (y * ah / gh).min(ah - 1));
+        *mvs.matchability_work.get(xm, ym) >= config.min_matchability
+    };
 
     // --- Soft pooling per candidate region ---
     let mut cands: Vec<Candidate> = det.instances.iter().map(|_| Candidate::empty()).collect();
@@ -280,6 +302,11 @@ fn reconstruct_with_up(
                 c.colour += DVec3::new(f64::from(p.0[0]), f64::from(p.0[1]), f64::from(p.0[2]));
                 c.colour_n += 1.0;
                 if sigma > 0.5 {
+                    let sigma = if reliable_at(x, y) {
+                        sigma
+                    } else {
+                        sigma * UNRELIABLE_WEIGHT
+                    };
                     let q = q_at(x, y).as_dvec3();
                     let r = ray(x, y);
                     let s_pixel = q.dot(r);
@@ -324,22 +351,21 @@ fn reconstruct_with_up(
     pairs.sort_unstable();
     pairs.dedup();
     let residual_of = |q: DVec3, members: &[usize]| -> f32 {
-        let mut r: Vec<f32> = Vec::new();
+        let mut r = Residuals::default();
         for &m in members {
             for &(x, y) in pixels[m].iter().step_by(2) {
                 let ray_xy = ray(x, y);
                 let s_plane = q.dot(ray_xy);
                 let s_pixel = f64::from(q_at(x, y).dot(ray_xy.as_vec3()));
                 if s_plane > 0.0 && s_pixel.is_finite() {
-                    r.push(((s_pixel - s_plane) / s_plane).abs() as f32);
+                    r.push(
+                        ((s_pixel - s_plane) / s_plane).abs() as f32,
+                        reliable_at(x, y),
+                    );
                 }
             }
         }
-        if r.is_empty() {
-            return f32::INFINITY;
-        }
-        let mid = r.len() / 2;
-        *r.select_nth_unstable_by(mid, f32::total_cmp).1
+        r.median().unwrap_or(f32::INFINITY)
     };
     let mut parent: Vec<usize> = (0..cands.len()).collect();
     let cos_gate = f64::from(config.merge_angle_deg).to_radians().cos();
@@ -438,7 +464,7 @@ fn reconstruct_with_up(
             _ => c.q(),
         };
         let mut mask = Raster::filled(gw, gh, false);
-        let mut residuals = Vec::new();
+        let mut residuals = Residuals::default();
         let mut bbox = [u32::MAX, u32::MAX, 0, 0];
         for &m in &c.members {
             let inst: &PlaneInstance = &det.instances[m];
@@ -457,21 +483,22 @@ fn reconstruct_with_up(
                         let s_plane = q.dot(r);
                         let s_pixel = f64::from(q_at(x, y).dot(r.as_vec3()));
                         if s_plane > 0.0 && s_pixel.is_finite() {
-                            residuals.push(((s_pixel - s_plane) / s_plane).abs() as f32);
+                            residuals.push(
+                                ((s_pixel - s_plane) / s_plane).abs() as f32,
+                                reliable_at(x, y),
+                            );
                         }
                     }
                 }
             }
         }
         let area = mask.as_slice().iter().filter(|m| **m).count();
-        if (area as f32) < config.min_area * n_grid as f32
-            || residuals.is_empty()
-            || residuals.len() < area / 2
-        {
+        if (area as f32) < config.min_area * n_grid as f32 || residuals.all.len() < area / 2 {
             continue;
         }
-        let mid = residuals.len() / 2;
-        let residual = *residuals.select_nth_unstable_by(mid, f32::total_cmp).1;
+        let Some(residual) = residuals.median() else {
+            continue;
+        };
         if residual > config.planarity_gate {
             rejected_nonplanar += 1;
             continue;
@@ -576,6 +603,38 @@ fn reconstruct_with_up(
         depth,
         rejected_nonplanar,
         world_up,
+    }
+}
+
+/// Relative inverse-depth residuals of a region's pixels, the reliable ones (matched by texture of
+/// their own) kept apart.
+#[derive(Default)]
+struct Residuals {
+    all: Vec<f32>,
+    reliable: Vec<f32>,
+}
+
+impl Residuals {
+    fn push(&mut self, r: f32, reliable: bool) {
+        self.all.push(r);
+        if reliable {
+            self.reliable.push(r);
+        }
+    }
+
+    /// The median over the reliable pixels where there are at least [`MIN_RELIABLE`], else over all;
+    /// `None` without any.
+    fn median(mut self) -> Option<f32> {
+        let r = if self.reliable.len() >= MIN_RELIABLE {
+            &mut self.reliable
+        } else {
+            &mut self.all
+        };
+        if r.is_empty() {
+            return None;
+        }
+        let mid = r.len() / 2;
+        Some(*r.select_nth_unstable_by(mid, f32::total_cmp).1)
     }
 }
 
@@ -713,6 +772,81 @@ mod tests {
         );
         assert!((d.get(5, 0) - 3.0).abs() < 1e-5);
         assert_eq!(*d.get(7, 0), 7.0, "outside every mask: pixel-planar depth");
+    }
+
+    /// One region over a 16×12 grid whose border ring (2 px) matched the true plane and whose
+    /// textureless interior carried in a far fronto-parallel plane, as MVS does on a blank wall.
+    fn blank_wall(min_matchability: f32) -> (Vec3, Reconstruction) {
+        let k = Intrinsics::new(60.0, 60.0, 31.5, 23.5, 64, 48).unwrap();
+        let frame =
+            PosedFrame::new(0, 0, image::RgbImage::new(64, 48), None, k, Pose::IDENTITY).unwrap();
+        let (gw, gh) = (16, 12);
+        let truth = Vec3::new(0.1, 0.0, 0.5); // q: a wall at 2 m, turned ~11° about the up axis
+        let far = Vec3::new(0.0, 0.0, 1.0 / 6.0);
+        let border = |x: u32, y: u32| x < 2 || y < 2 || x >= gw - 2 || y >= gh - 2;
+        let det = Detections {
+            frame_id: 0,
+            scale: 4,
+            labels: Raster::filled(gw, gh, 0),
+            instances: vec![PlaneInstance {
+                bbox: [0, 0, 64, 48],
+                score: 0.9,
+                mask: Raster::filled(gw, gh, true),
+                soft: Raster::filled(gw, gh, 1.0),
+                class: None,
+            }],
+        };
+        let mvs = MvsOutput {
+            frame_id: 0,
+            work_intrinsics: k.downscaled(4),
+            planes_work: Raster::from_fn(gw, gh, |x, y| {
+                (-if border(x, y) { truth } else { far }).to_array()
+            }),
+            confidence_work: Raster::filled(gw, gh, 1.0),
+            matchability_work: Raster::from_fn(
+                gw,
+                gh,
+                |x, y| {
+                    if border(x, y) { 0.4 } else { 0.01 }
+                },
+            ),
+            depth: Raster::filled(64, 48, 6.0),
+            timings: Default::default(),
+        };
+        let config = ReconstructConfig {
+            min_matchability,
+            ..Default::default()
+        };
+        (truth, reconstruct(&frame, &det, &mvs, &config))
+    }
+
+    #[test]
+    fn a_textureless_region_takes_the_plane_of_its_matched_border() {
+        let (truth, rec) = blank_wall(0.2);
+        assert_eq!(rec.planes.len(), 1, "kept as one planar region");
+        let q = (-rec.planes[0].plane.p).as_vec3();
+        let angle = q.angle_between(truth).to_degrees();
+        let depth_ratio = truth.z / q.z; // depth along the optical axis, relative to the truth
+        assert!(angle < 0.5, "normal off by {angle}°");
+        assert!(
+            (depth_ratio - 1.0).abs() < 0.02,
+            "depth ratio {depth_ratio}"
+        );
+        // Stitched depth at the image centre follows the border's plane, not the carried-in 6 m.
+        let centre = *rec.depth.get(32, 24);
+        assert!(
+            (centre - 1.0 / truth.dot(k_ray(32, 24))).abs() < 0.05,
+            "{centre} m"
+        );
+        // Without the matchability weighting the same region is a mix of both planes and fails the
+        // planarity test.
+        let (_, unweighted) = blank_wall(0.0);
+        assert!(unweighted.planes.is_empty());
+        assert_eq!(unweighted.rejected_nonplanar, 1);
+    }
+
+    fn k_ray(x: u32, y: u32) -> Vec3 {
+        Vec3::new((x as f32 - 31.5) / 60.0, (y as f32 - 23.5) / 60.0, 1.0)
     }
 
     #[test]

@@ -252,6 +252,10 @@ pub struct MvsOutput {
     pub planes_work: Raster<[f32; 3]>,
     /// Per-pixel confidence in [0, 1] at working resolution.
     pub confidence_work: Raster<f32>,
+    /// How informative each working pixel's own matching cost curve was, before aggregation: the
+    /// gap between its mean and its minimum ([`volume::curve_confidence`]; ≈ 0 on textureless or
+    /// unseen pixels, whose planes come from their neighbours and are to be trusted less).
+    pub matchability_work: Raster<f32>,
     /// Pixel-planar depth at full resolution, metres, 0 = invalid.
     pub depth: DepthMap,
     /// Step timings.
@@ -422,8 +426,10 @@ impl Matcher for SweepMatcher {
         let rays_work = volume::pixel_rays(&tf.intrinsics);
         let exact =
             |i: usize, s: &[f32], out: &mut [f32]| cost::pixel_costs(&tf, &warps, i, s, out);
+        let matchability = volume::curve_confidence(&curves);
         let _costs = refine::refine(
             &curves,
+            &matchability,
             &rays_work,
             &tf.grey,
             &mut planes,
@@ -453,6 +459,8 @@ impl Matcher for SweepMatcher {
             planes_work: Raster::from_vec(ww, wh, planes.iter().map(|p| p.to_array()).collect())
                 .expect("planes sized like the working grid"),
             confidence_work: init_conf,
+            matchability_work: Raster::from_vec(ww, wh, matchability)
+                .expect("one matchability per working pixel"),
             depth,
             timings,
         })

@@ -14,9 +14,7 @@
 //! per-pixel slice measures, so tilt candidates were dropped: they only randomised the normals.)
 
 use super::cost::CostCurves;
-use super::volume::{
-    EdgeWeights, LANES, Lane, OUT_OF_RANGE_COST, UNSEEN_COST, curve_confidence, hypothesis_cost,
-};
+use super::volume::{EdgeWeights, LANES, Lane, OUT_OF_RANGE_COST, UNSEEN_COST, hypothesis_cost};
 use glam::Vec3;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -58,9 +56,9 @@ impl Default for RefineConfig {
 const STAGE_STEPS: [f32; 5] = [-2.0, -1.0, 0.0, 1.0, 2.0];
 
 /// The edge-aware filter with the per-pixel curve confidence it weighs costs by.
-struct Aggregator {
+struct Aggregator<'c> {
     weights: EdgeWeights,
-    confidence: Vec<f32>,
+    confidence: &'c [f32],
     norm: Vec<f32>,
 }
 
@@ -69,13 +67,13 @@ const FINE_OFFSETS: [f32; 7] = [-0.75, -0.5, -0.25, 0.0, 0.25, 0.5, 0.75];
 /// Index of the zero offset.
 const CENTRE: usize = 3;
 
-impl Aggregator {
+impl Aggregator<'_> {
     /// Aggregated costs of up to [`LANES`] candidates per pixel; `costs(i)` is pixel i's raw cost of
     /// every lane (lanes past the candidates 0).
     fn aggregate(&self, n: usize, costs: impl Fn(usize) -> Lane + Sync) -> Vec<Lane> {
         let mut slice: Vec<Lane> = (0..n).into_par_iter().map(&costs).collect();
         self.weights
-            .filter_weighted_lanes(&mut slice, &self.confidence, &self.norm);
+            .filter_weighted_lanes(&mut slice, self.confidence, &self.norm);
         slice
     }
 
@@ -134,11 +132,13 @@ impl Aggregator {
 /// `exact(pixel, inverse depths, costs out)` ([`super::cost::pixel_costs`]).
 pub type ExactCost<'a> = dyn Fn(usize, &[f32], &mut [f32]) + Sync + 'a;
 
-/// Refines `planes` (one per pixel of the curves' grid, target camera) in place. `guide` is the
-/// working-resolution grey image; `exact` gives the direct-warp matching costs of a pixel
-/// ([`ExactCost`]). Returns the aggregated cost of the final plane per pixel.
+/// Refines `planes` (one per pixel of the curves' grid, target camera) in place. `confidence` is
+/// the curves' [`super::volume::curve_confidence`], the aggregation weight; `guide` is the
+/// working-resolution grey image; `exact` gives the direct-warp matching costs of a pixel ([`ExactCost`]). Returns the
+/// aggregated cost of the final plane per pixel.
 pub fn refine(
     curves: &CostCurves,
+    confidence: &[f32],
     rays: &[Vec3],
     guide: &crate::raster::Raster<f32>,
     planes: &mut [Vec3],
@@ -147,8 +147,7 @@ pub fn refine(
 ) -> Vec<f32> {
     let weights =
         EdgeWeights::new(guide, config.sigma_s, config.sigma_r).repeated(config.iterations);
-    let confidence = curve_confidence(curves);
-    let norm = weights.normaliser(&confidence);
+    let norm = weights.normaliser(confidence);
     let agg = Aggregator {
         weights,
         confidence,
