@@ -5,7 +5,10 @@
 //! exactly the fit of all their points, and its spread along the normal is the uncertainty. Where
 //! the observations carry the world up, a fit within `gravity_snap_deg` of level or upright keeps
 //! its normal exactly so (the depth errors of single frames are correlated along a wall and tilt a
-//! free fit by several degrees). Its extent is an occupancy grid on the plane ([`extent`]).
+//! free fit by several degrees). An upright plane within `manhattan_snap_deg` of the map's dominant
+//! wall directions (estimated from the confirmed upright planes' own fits, azimuths modulo 90°) is
+//! held to them too: the azimuth of a far wall is what one frame's depth errors spoil most. Its
+//! extent is an occupancy grid on the plane ([`extent`]).
 //!
 //! Per frame ([`PlaneMap::integrate`]): every observation looks up the planes whose cells share a
 //! voxel of a spatial hash with its points (so the cost does not grow with the map), and goes to the
@@ -91,7 +94,23 @@ pub struct FusionConfig {
     /// surfaces mostly are, and the depth errors of single frames, correlated along a wall, tilt an
     /// unconstrained fit by several degrees). 0 turns it off.
     pub gravity_snap_deg: f64,
+    /// An upright plane whose normal lies within this many degrees of one of the map's dominant
+    /// wall directions (the "Manhattan" frame: the weighted circular mean of the confirmed upright
+    /// planes' azimuths modulo 90°) is fitted with its normal held to it. The azimuth of a far
+    /// wall is what one frame's depth errors spoil most, and indoor walls mostly meet at right
+    /// angles. Needs the world up; 0 turns it off.
+    pub manhattan_snap_deg: f64,
 }
+
+/// The map's Manhattan frame is re-estimated every this many frames (it moves slowly, and the
+/// estimate reads every confirmed plane).
+const MANHATTAN_EVERY_FRAMES: u64 = 16;
+/// Smallest agreement (resultant length over total weight of the azimuth votes, 0–1) for a
+/// Manhattan frame to be used.
+const MANHATTAN_MIN_AGREEMENT: f64 = 0.5;
+/// Planes whose azimuth lies this far from the Manhattan frame's first estimate are left out of its
+/// refinement, degrees.
+const MANHATTAN_INLIER_DEG: f64 = 8.0;
 
 impl Default for FusionConfig {
     fn default() -> Self {
@@ -117,6 +136,7 @@ impl Default for FusionConfig {
             min_component_cells: 6,
             simplify_cells: 0.75,
             gravity_snap_deg: 15.0,
+            manhattan_snap_deg: 12.0,
         }
     }
 }
@@ -213,8 +233,15 @@ impl Moments {
     /// The TLS plane (normal oriented like `like`) and the per-weight eigenvalues, ascending.
     /// With `gravity = Some((up, snap))`, a normal within `snap` (radians) of ±up is replaced by
     /// ±up, and one within `snap` of the horizontal plane by the best normal inside that plane;
-    /// the smallest eigenvalue is then the variance along the constrained normal.
-    fn fit(&self, like: DVec3, gravity: Option<(DVec3, f64)>) -> Option<(WorldPlane, [f64; 3])> {
+    /// the smallest eigenvalue is then the variance along the constrained normal. With also
+    /// `manhattan = Some((axis, snap))` (a horizontal unit direction), an upright normal within
+    /// `snap` of ±axis or ±(up × axis) is replaced by it.
+    fn fit(
+        &self,
+        like: DVec3,
+        gravity: Option<(DVec3, f64)>,
+        manhattan: Option<(DVec3, f64)>,
+    ) -> Option<(WorldPlane, [f64; 3])> {
         if self.w <= 0.0 {
             return None;
         }
@@ -224,8 +251,15 @@ impl Moments {
             return None;
         }
         let mut n = vectors[0].try_normalize()?;
-        if let Some(m) = gravity.and_then(|(up, snap)| snapped_normal(&c, n, up, snap)) {
+        if let Some((up, snap)) = gravity
+            && let Some(m) = snapped_normal(&c, n, up, snap)
+        {
             n = m;
+            if let Some((axis, snap)) = manhattan
+                && let Some(m) = manhattan_normal(n, up, axis, snap)
+            {
+                n = m;
+            }
             values[0] = quadratic_form(&c, n).max(0.0);
         }
         let plane = WorldPlane::new(n, -n.dot(self.mean))?.oriented_like(like);
@@ -262,6 +296,49 @@ fn snapped_normal(c: &[[f64; 3]; 3], n: DVec3, up: DVec3, snap: f64) -> Option<D
         (quadratic_form(c, a + b) - quadratic_form(c, a - b)) / 4.0,
     );
     let theta = 0.5 * (2.0 * cab).atan2(caa - cbb) + std::f64::consts::FRAC_PI_2;
+    Some(a * theta.cos() + b * theta.sin())
+}
+
+/// The Manhattan axis nearest to the upright normal `n` (one of ±`axis`, ±`up × axis`) when it
+/// lies within `snap` radians of it; `None` for other planes (and for normals not upright).
+fn manhattan_normal(n: DVec3, up: DVec3, axis: DVec3, snap: f64) -> Option<DVec3> {
+    if n.dot(up).abs() > 1e-6 {
+        return None;
+    }
+    let side = up.cross(axis);
+    [axis, -axis, side, -side]
+        .into_iter()
+        .max_by(|a, b| n.dot(*a).total_cmp(&n.dot(*b)))
+        .filter(|a| n.dot(*a) > snap.cos())
+}
+
+/// The dominant wall direction of upright planes `(normal, weight)` around `up`: the weighted
+/// circular mean of their azimuths taken modulo 90° (angles ×4), refined over the planes within
+/// [`MANHATTAN_INLIER_DEG`] of it (wrong planes at odd angles would otherwise pull it by degrees);
+/// `None` without upright planes or where they disagree (agreement below
+/// [`MANHATTAN_MIN_AGREEMENT`]).
+fn manhattan_axis(up: DVec3, planes: impl Iterator<Item = (DVec3, f64)>) -> Option<DVec3> {
+    let (a, b) = up.any_orthonormal_pair();
+    // Each upright plane's azimuth ×4 as a unit vector, and its weight.
+    let votes: Vec<(DVec2, f64)> = planes
+        .filter(|(n, w)| n.dot(up).abs() <= 1e-6 && *w > 0.0)
+        .map(|(n, w)| {
+            let theta = 4.0 * n.dot(b).atan2(n.dot(a));
+            (DVec2::new(theta.cos(), theta.sin()), w)
+        })
+        .collect();
+    let total: f64 = votes.iter().map(|(_, w)| w).sum();
+    let mut mean = votes.iter().map(|(v, w)| *v * *w).sum::<DVec2>();
+    if total <= 0.0 || total.is_nan() || mean.length() < MANHATTAN_MIN_AGREEMENT * total {
+        return None;
+    }
+    let inlier_cos = (4.0 * MANHATTAN_INLIER_DEG.to_radians()).cos();
+    for _ in 0..3 {
+        let dir = mean.try_normalize()?;
+        let inliers = votes.iter().filter(|(v, _)| v.dot(dir) > inlier_cos);
+        mean = inliers.map(|(v, w)| *v * *w).sum::<DVec2>();
+    }
+    let theta = mean.y.atan2(mean.x) / 4.0;
     Some(a * theta.cos() + b * theta.sin())
 }
 
@@ -506,6 +583,9 @@ pub struct PlaneMap {
     frames: u64,
     /// Planes with `confirmed` set (kept up to date: read every frame).
     confirmed_len: usize,
+    /// The dominant wall direction (horizontal unit vector) of the confirmed planes, re-estimated
+    /// every [`MANHATTAN_EVERY_FRAMES`] frames.
+    manhattan: Option<DVec3>,
 }
 
 /// The gate quantities between an observation (or plane) and a plane.
@@ -528,6 +608,7 @@ impl PlaneMap {
             next_id: 1,
             frames: 0,
             confirmed_len: 0,
+            manhattan: None,
         }
     }
 
@@ -649,6 +730,26 @@ impl PlaneMap {
     /// and their neighbourhoods, not by the map size.
     pub fn integrate(&mut self, observations: &[PlaneObservation]) -> IntegrateOutcome {
         self.frames += 1;
+        if self.config.manhattan_snap_deg > 0.0
+            && self.frames.is_multiple_of(MANHATTAN_EVERY_FRAMES)
+        {
+            // Votes with the normals fitted without the Manhattan hold: a held normal would vote for
+            // the frame it was held to, and a wrong first estimate would never move.
+            let gravity = self.config.gravity_snap_deg.to_radians();
+            let axis = self.confirmed().find_map(|p| p.up).and_then(|up| {
+                manhattan_axis(
+                    up,
+                    self.confirmed()
+                        .filter(|p| p.up.is_some_and(|u| u.dot(up) > 0.999))
+                        .filter_map(|p| {
+                            let (fit, _) =
+                                p.moments.fit(p.plane.normal, Some((up, gravity)), None)?;
+                            Some((fit.normal, p.weight))
+                        }),
+                )
+            });
+            self.manhattan = axis;
+        }
         let mut out = IntegrateOutcome {
             observations: observations.len(),
             ..IntegrateOutcome::default()
@@ -998,7 +1099,7 @@ impl PlaneMap {
             .view_span_m
             .max(plane.first_camera.distance(obs.camera));
         plane.up = obs.up.or(plane.up);
-        Self::refit(plane, self.config.gravity_snap_deg);
+        Self::refit(plane, &self.config, self.manhattan);
         let mut last_cell = None;
         for p in &obs.points {
             let cell = plane.extent.cell_of(*p);
@@ -1011,14 +1112,17 @@ impl PlaneMap {
         }
     }
 
-    /// Refits the plane to its moments (gravity-constrained within `snap_deg` where its up is
-    /// known) and keeps the extent's basis close to it.
-    fn refit(plane: &mut GlobalPlane, snap_deg: f64) {
+    /// Refits the plane to its moments (gravity-constrained where its up is known, held to the
+    /// Manhattan `axis` where one is known) and keeps the extent's basis close to it.
+    fn refit(plane: &mut GlobalPlane, config: &FusionConfig, axis: Option<DVec3>) {
         let gravity = plane
             .up
-            .filter(|_| snap_deg > 0.0)
-            .map(|up| (up, snap_deg.to_radians()));
-        if let Some((fit, values)) = plane.moments.fit(plane.plane.normal, gravity) {
+            .filter(|_| config.gravity_snap_deg > 0.0)
+            .map(|up| (up, config.gravity_snap_deg.to_radians()));
+        let manhattan = axis
+            .filter(|_| config.manhattan_snap_deg > 0.0)
+            .map(|a| (a, config.manhattan_snap_deg.to_radians()));
+        if let Some((fit, values)) = plane.moments.fit(plane.plane.normal, gravity, manhattan) {
             plane.plane = fit;
             plane.spread_m = values[0].max(0.0).sqrt();
             plane.tilt_spread_rad = (values[0].max(0.0) / values[1]).sqrt().atan();
@@ -1072,7 +1176,7 @@ impl PlaneMap {
             .view_span_m
             .max(g.view_span_m + k.first_camera.distance(g.first_camera));
         k.up = k.up.or(g.up);
-        Self::refit(k, self.config.gravity_snap_deg);
+        Self::refit(k, &self.config, self.manhattan);
         for (cell, hits) in g.extent.cells() {
             let c = k.extent.cell_of(g.extent.cell_centre(cell));
             Self::add_cell(&mut self.index, &self.config, k, c, hits);
@@ -1222,6 +1326,66 @@ mod tests {
         // 40° is neither: unchanged.
         let n = fused(40.0, Some(DVec3::Z));
         assert!((n.z.abs() - 40f64.to_radians().sin()).abs() < 1e-6, "{n}");
+    }
+
+    fn azimuth(deg: f64) -> DVec3 {
+        let a = deg.to_radians();
+        DVec3::new(a.cos(), a.sin(), 0.0)
+    }
+
+    #[test]
+    fn the_manhattan_axis_is_the_weighted_mean_azimuth_modulo_90_degrees() {
+        // Walls at 3°, 93° and 183° (+2° and −2° noise on two more) and a wrong plane at 25°, which
+        // the refinement leaves out: one frame at 3°.
+        let walls = [
+            (3.0, 1.0),
+            (93.0, 1.0),
+            (183.0, 2.0),
+            (5.0, 0.5),
+            (271.0, 0.5),
+            (25.0, 1.0),
+        ];
+        let axis = manhattan_axis(DVec3::Z, walls.iter().map(|&(d, w)| (azimuth(d), w))).unwrap();
+        let off = [0.0, 90.0, 180.0, 270.0]
+            .map(|k| {
+                azimuth(3.0 + k)
+                    .dot(axis)
+                    .clamp(-1.0, 1.0)
+                    .acos()
+                    .to_degrees()
+            })
+            .into_iter()
+            .fold(f64::INFINITY, f64::min);
+        assert!(off < 1e-5, "{axis} is {off}° from the 3° frame"); // acos near 1: ~1e-6° of rounding
+        assert!(axis.z.abs() < 1e-12);
+        // Walls 45° apart in equal weight disagree completely; level planes do not vote.
+        assert_eq!(
+            manhattan_axis(
+                DVec3::Z,
+                [(azimuth(0.0), 1.0), (azimuth(45.0), 1.0)].into_iter()
+            ),
+            None
+        );
+        assert_eq!(
+            manhattan_axis(DVec3::Z, [(DVec3::Z, 1.0)].into_iter()),
+            None
+        );
+    }
+
+    #[test]
+    fn an_upright_normal_near_a_manhattan_axis_is_held_to_it() {
+        let snap = 12f64.to_radians();
+        let axis = azimuth(30.0);
+        // 10° off the side axis (120°): held to it; 20° off everything: left alone.
+        let got = manhattan_normal(azimuth(130.0), DVec3::Z, axis, snap).unwrap();
+        assert!(got.dot(azimuth(120.0)) > 1.0 - 1e-12, "{got}");
+        assert_eq!(manhattan_normal(azimuth(50.0), DVec3::Z, axis, snap), None);
+        // The opposite-facing wall keeps its side: −axis.
+        let got = manhattan_normal(azimuth(205.0), DVec3::Z, axis, snap).unwrap();
+        assert!(got.dot(-axis) > 1.0 - 1e-12, "{got}");
+        // Not upright: none.
+        let tilted = (azimuth(30.0) + DVec3::Z * 0.1).normalize_or_zero();
+        assert_eq!(manhattan_normal(tilted, DVec3::Z, axis, snap), None);
     }
 
     #[test]
