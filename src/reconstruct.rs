@@ -61,6 +61,12 @@ pub struct ReconstructConfig {
     /// least [`MIN_RELIABLE`] reliable pixels remain, so a textureless wall or ceiling takes the
     /// plane of its matched border and texture. 0 turns it off. By default 0.2.
     pub min_matchability: f32,
+    /// … but only in regions where at least this fraction of the pixels is reliable: a textureless
+    /// object (a lamp globe) is matched only along a few pixels of its outline, which fit some
+    /// plane whatever its shape, so such a region keeps the residuals of all its pixels. The
+    /// globe of the seed-1 room has 1 % reliable pixels, blank walls and ceilings more (measured:
+    /// 0.1 and 0.25 lose most of the plane-AP gain of the weighting). By default 0.03.
+    pub min_reliable_fraction: f32,
 }
 
 /// Pooling weight of an unreliable pixel relative to a reliable one (not 0, so that a region
@@ -81,6 +87,7 @@ impl Default for ReconstructConfig {
             mask_nms: 0.3,
             gravity_snap_deg: 20.0,
             min_matchability: 0.2,
+            min_reliable_fraction: 0.03,
         }
     }
 }
@@ -350,7 +357,10 @@ fn reconstruct_with_up(
     }
     pairs.sort_unstable();
     pairs.dedup();
-    let residual_of = |q: DVec3, members: &[usize]| -> f32 {
+    // `outline_ok`: whether the median may be over the reliable pixels alone (see
+    // `Residuals::median`); merges never do, since a textureless object's interior would otherwise
+    // be glued to the textured surface behind it on the strength of the surface's pixels alone.
+    let residual_of = |q: DVec3, members: &[usize], outline_ok: bool| -> f32 {
         let mut r = Residuals::default();
         for &m in members {
             for &(x, y) in pixels[m].iter().step_by(2) {
@@ -365,7 +375,11 @@ fn reconstruct_with_up(
                 }
             }
         }
-        r.median().unwrap_or(f32::INFINITY)
+        if !outline_ok {
+            r.reliable.clear();
+        }
+        r.median(config.min_reliable_fraction)
+            .unwrap_or(f32::INFINITY)
     };
     let mut parent: Vec<usize> = (0..cands.len()).collect();
     let cos_gate = f64::from(config.merge_angle_deg).to_radians().cos();
@@ -401,7 +415,7 @@ fn reconstruct_with_up(
                     ..Candidate::empty()
                 };
                 let members: Vec<usize> = ca.members.iter().chain(&cb.members).copied().collect();
-                let r = residual_of(union.q(), &members);
+                let r = residual_of(union.q(), &members, false);
                 if cos <= cos_gate || colour >= f64::from(config.merge_colour) {
                     return None;
                 }
@@ -452,8 +466,8 @@ fn reconstruct_with_up(
                 let snapped = c.q_snapped(up, f64::from(config.gravity_snap_deg).to_radians());
                 // Keep the snapped plane only where the pixels agree with it about as well.
                 let (rs, ru) = (
-                    residual_of(snapped, &c.members),
-                    residual_of(c.q(), &c.members),
+                    residual_of(snapped, &c.members, true),
+                    residual_of(c.q(), &c.members, true),
                 );
                 if rs <= (ru * 1.25).max(ru + 0.005) {
                     snapped
@@ -496,7 +510,7 @@ fn reconstruct_with_up(
         if (area as f32) < config.min_area * n_grid as f32 || residuals.all.len() < area / 2 {
             continue;
         }
-        let Some(residual) = residuals.median() else {
+        let Some(residual) = residuals.median(config.min_reliable_fraction) else {
             continue;
         };
         if residual > config.planarity_gate {
@@ -622,10 +636,12 @@ impl Residuals {
         }
     }
 
-    /// The median over the reliable pixels where there are at least [`MIN_RELIABLE`], else over all;
-    /// `None` without any.
-    fn median(mut self) -> Option<f32> {
-        let r = if self.reliable.len() >= MIN_RELIABLE {
+    /// The median over the reliable pixels where there are at least [`MIN_RELIABLE`] and at least
+    /// `min_fraction` of all ([`ReconstructConfig::min_reliable_fraction`]); else over all. `None`
+    /// without any.
+    fn median(mut self, min_fraction: f32) -> Option<f32> {
+        let enough = (min_fraction * self.all.len() as f32).ceil() as usize;
+        let r = if self.reliable.len() >= MIN_RELIABLE.max(enough) {
             &mut self.reliable
         } else {
             &mut self.all
