@@ -370,13 +370,10 @@ fn reconstruct_with_up(
                 if s_plane > 0.0 && s_pixel.is_finite() {
                     r.push(
                         ((s_pixel - s_plane) / s_plane).abs() as f32,
-                        reliable_at(x, y),
+                        outline_ok && reliable_at(x, y),
                     );
                 }
             }
-        }
-        if !outline_ok {
-            r.reliable.clear();
         }
         r.median(config.min_reliable_fraction)
             .unwrap_or(f32::INFINITY)
