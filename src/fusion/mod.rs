@@ -105,6 +105,8 @@ pub struct FusionConfig {
 /// The map's Manhattan frame is re-estimated every this many frames (it moves slowly, and the
 /// estimate reads every confirmed plane).
 const MANHATTAN_EVERY_FRAMES: u64 = 16;
+/// The Manhattan frame is estimated from at most this many planes, the heaviest.
+const MANHATTAN_MAX_PLANES: usize = 64;
 /// Smallest agreement (resultant length over total weight of the azimuth votes, 0–1) for a
 /// Manhattan frame to be used.
 const MANHATTAN_MIN_AGREEMENT: f64 = 0.5;
@@ -733,22 +735,7 @@ impl PlaneMap {
         if self.config.manhattan_snap_deg > 0.0
             && self.frames.is_multiple_of(MANHATTAN_EVERY_FRAMES)
         {
-            // Votes with the normals fitted without the Manhattan hold: a held normal would vote for
-            // the frame it was held to, and a wrong first estimate would never move.
-            let gravity = self.config.gravity_snap_deg.to_radians();
-            let axis = self.confirmed().find_map(|p| p.up).and_then(|up| {
-                manhattan_axis(
-                    up,
-                    self.confirmed()
-                        .filter(|p| p.up.is_some_and(|u| u.dot(up) > 0.999))
-                        .filter_map(|p| {
-                            let (fit, _) =
-                                p.moments.fit(p.plane.normal, Some((up, gravity)), None)?;
-                            Some((fit.normal, p.weight))
-                        }),
-                )
-            });
-            self.manhattan = axis;
+            self.manhattan = self.estimate_manhattan();
         }
         let mut out = IntegrateOutcome {
             observations: observations.len(),
@@ -1076,6 +1063,31 @@ impl PlaneMap {
                 }
             }
         }
+    }
+
+    /// The Manhattan axis of the [`MANHATTAN_MAX_PLANES`] heaviest confirmed planes (so its cost,
+    /// one eigen-decomposition per plane, stays bounded as the map grows). They vote with their
+    /// normals fitted without the Manhattan hold: a held normal would vote for the frame it was
+    /// held to, and a wrong first estimate would never move.
+    fn estimate_manhattan(&self) -> Option<DVec3> {
+        let up = self.confirmed().find_map(|p| p.up)?;
+        let mut heaviest: Vec<&GlobalPlane> = self
+            .confirmed()
+            .filter(|p| p.up.is_some_and(|u| u.dot(up) > 0.999))
+            .collect();
+        if heaviest.len() > MANHATTAN_MAX_PLANES {
+            heaviest
+                .select_nth_unstable_by(MANHATTAN_MAX_PLANES, |a, b| b.weight.total_cmp(&a.weight));
+            heaviest.truncate(MANHATTAN_MAX_PLANES);
+        }
+        let gravity = self.config.gravity_snap_deg.to_radians();
+        manhattan_axis(
+            up,
+            heaviest.iter().filter_map(|p| {
+                let (fit, _) = p.moments.fit(p.plane.normal, Some((up, gravity)), None)?;
+                Some((fit.normal, p.weight))
+            }),
+        )
     }
 
     fn absorb_observation(&mut self, id: u64, obs: &PlaneObservation) {
