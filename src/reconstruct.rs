@@ -274,19 +274,28 @@ fn reconstruct_with_up(
     world_up: Option<DVec3>,
 ) -> Reconstruction {
     let (gw, gh) = det.labels.size();
-    let (mw, mh) = mvs.planes_work.size();
     let k_grid = frame.intrinsics.downscaled(det.scale);
     let n_grid = (gw * gh) as usize;
-    // Per-pixel q = −p on the detector grid (nearest MVS working pixel if the grids differ).
-    let q_at = |x: u32, y: u32| -> Vec3 {
-        let (xm, ym) = ((x * mw / gw).min(mw - 1), (y * mh / gh).min(mh - 1));
-        -Vec3::from_array(*mvs.planes_work.get(xm, ym))
-    };
+    // The value of an MVS working-resolution raster at a detector-grid pixel (nearest working
+    // pixel if the grids differ).
+    fn at_grid<T: Copy>(work: &Raster<T>, (gw, gh): (u32, u32), x: u32, y: u32) -> T {
+        let (mw, mh) = work.size();
+        *work.get((x * mw / gw).min(mw - 1), (y * mh / gh).min(mh - 1))
+    }
+    // Per-pixel q = −p on the detector grid.
+    let q_at =
+        |x: u32, y: u32| -> Vec3 { -Vec3::from_array(at_grid(&mvs.planes_work, (gw, gh), x, y)) };
     let ray = |x: u32, y: u32| k_grid.ray(f64::from(x), f64::from(y));
-    let (aw, ah) = mvs.matchability_work.size();
     let reliable_at = |x: u32, y: u32| -> bool {
-        let (xm, ym) = ((x * aw / gw).min(aw - 1), (y * ah / gh).min(ah - 1));
-        *mvs.matchability_work.get(xm, ym) >= config.min_matchability
+        at_grid(&mvs.matchability_work, (gw, gh), x, y) >= config.min_matchability
+    };
+    // Relative inverse-depth residual of pixel (x, y) to the plane q, where the plane lies in front
+    // of the camera there.
+    let residual_at = |q: DVec3, x: u32, y: u32| -> Option<f32> {
+        let r = ray(x, y);
+        let s_plane = q.dot(r);
+        let s_pixel = f64::from(q_at(x, y).dot(r.as_vec3()));
+        (s_plane > 0.0 && s_pixel.is_finite()).then(|| ((s_pixel - s_plane) / s_plane).abs() as f32)
     };
 
     // --- Soft pooling per candidate region ---
@@ -364,14 +373,8 @@ fn reconstruct_with_up(
         let mut r = Residuals::default();
         for &m in members {
             for &(x, y) in pixels[m].iter().step_by(2) {
-                let ray_xy = ray(x, y);
-                let s_plane = q.dot(ray_xy);
-                let s_pixel = f64::from(q_at(x, y).dot(ray_xy.as_vec3()));
-                if s_plane > 0.0 && s_pixel.is_finite() {
-                    r.push(
-                        ((s_pixel - s_plane) / s_plane).abs() as f32,
-                        outline_ok && reliable_at(x, y),
-                    );
+                if let Some(res) = residual_at(q, x, y) {
+                    r.push(res, outline_ok && reliable_at(x, y));
                 }
             }
         }
@@ -490,14 +493,8 @@ fn reconstruct_with_up(
                             bbox[2].max(x + 1),
                             bbox[3].max(y + 1),
                         ];
-                        let r = ray(x, y);
-                        let s_plane = q.dot(r);
-                        let s_pixel = f64::from(q_at(x, y).dot(r.as_vec3()));
-                        if s_plane > 0.0 && s_pixel.is_finite() {
-                            residuals.push(
-                                ((s_pixel - s_plane) / s_plane).abs() as f32,
-                                reliable_at(x, y),
-                            );
+                        if let Some(res) = residual_at(q, x, y) {
+                            residuals.push(res, reliable_at(x, y));
                         }
                     }
                 }
@@ -790,7 +787,7 @@ mod tests {
     /// One region over a 16×12 grid whose border ring (2 px) matched the true plane and whose
     /// textureless interior carried in a far fronto-parallel plane, as MVS does on a blank wall.
     fn blank_wall(min_matchability: f32) -> (Vec3, Reconstruction) {
-        let k = Intrinsics::new(60.0, 60.0, 31.5, 23.5, 64, 48).unwrap();
+        let k = blank_wall_intrinsics();
         let frame =
             PosedFrame::new(0, 0, image::RgbImage::new(64, 48), None, k, Pose::IDENTITY).unwrap();
         let (gw, gh) = (16, 12);
@@ -833,6 +830,11 @@ mod tests {
         (truth, reconstruct(&frame, &det, &mvs, &config))
     }
 
+    /// The full-resolution image of [`blank_wall`].
+    fn blank_wall_intrinsics() -> Intrinsics {
+        Intrinsics::new(60.0, 60.0, 31.5, 23.5, 64, 48).unwrap()
+    }
+
     #[test]
     fn a_textureless_region_takes_the_plane_of_its_matched_border() {
         let (truth, rec) = blank_wall(0.2);
@@ -848,7 +850,8 @@ mod tests {
         // Stitched depth at the image centre follows the border's plane, not the carried-in 6 m.
         let centre = *rec.depth.get(32, 24);
         assert!(
-            (centre - 1.0 / truth.dot(k_ray(32, 24))).abs() < 0.05,
+            (centre - 1.0 / truth.dot(blank_wall_intrinsics().ray(32.0, 24.0).as_vec3())).abs()
+                < 0.05,
             "{centre} m"
         );
         // Without the matchability weighting the same region is a mix of both planes and fails the
@@ -856,10 +859,6 @@ mod tests {
         let (_, unweighted) = blank_wall(0.0);
         assert!(unweighted.planes.is_empty());
         assert_eq!(unweighted.rejected_nonplanar, 1);
-    }
-
-    fn k_ray(x: u32, y: u32) -> Vec3 {
-        Vec3::new((x as f32 - 31.5) / 60.0, (y as f32 - 23.5) / 60.0, 1.0)
     }
 
     #[test]

@@ -374,10 +374,11 @@ fn reconstruction_finds_the_large_gt_planes_and_stitched_depth_beats_pixel_depth
 #[test]
 fn non_planar_clutter_is_mostly_not_claimed_by_planes() {
     // Measured 2026-12-16 (frame 20 of each seed): seed 1 13 % (the lamp globe; 93 % when regions
-    // matched only along 1 % of their pixels were judged on those alone), seed 2 22 % (0.7 % on
-    // 2026-12-12, before the textureless-pixel weighting), seeds 0 and 5 ~100 % (clutter segmented
-    // together with a neighbouring plane): 31 % of all clutter pixels. A known weakness of the
-    // training-free detector; the bound guards against regressions.
+    // matched only along 1 % of their pixels were judged on those alone), seed 2 22 % (41 % with
+    // the textureless-pixel weighting off; 0.7 % on 2026-12-12, before the MVS unseen-cost fill —
+    // the cause of that rise was not isolated), seeds 0 and 5 ~100 % (clutter segmented together
+    // with a neighbouring plane): 31 % of all clutter pixels. A known weakness of the training-free
+    // detector; the bound guards against regressions.
     let (mut claimed_px, mut total) = (0.0, 0usize);
     for seed in [1u64, 5, 0, 2, 4] {
         let (_, claimed, _, _, n) = reconstruct_synthetic(seed, 20, [12, 28]);

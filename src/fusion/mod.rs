@@ -98,7 +98,8 @@ pub struct FusionConfig {
     /// wall directions (the "Manhattan" frame: the weighted circular mean of the confirmed upright
     /// planes' azimuths modulo 90°) is fitted with its normal held to it. The azimuth of a far
     /// wall is what one frame's depth errors spoil most, and indoor walls mostly meet at right
-    /// angles. Needs the world up; 0 turns it off.
+    /// angles. Needs the world up and `gravity_snap_deg` > 0 (only planes held upright vote or
+    /// are held); 0 turns it off.
     pub manhattan_snap_deg: f64,
 }
 
@@ -1131,9 +1132,8 @@ impl PlaneMap {
             .up
             .filter(|_| config.gravity_snap_deg > 0.0)
             .map(|up| (up, config.gravity_snap_deg.to_radians()));
-        let manhattan = axis
-            .filter(|_| config.manhattan_snap_deg > 0.0)
-            .map(|a| (a, config.manhattan_snap_deg.to_radians()));
+        // `axis` is only ever estimated when `manhattan_snap_deg` > 0.
+        let manhattan = axis.map(|a| (a, config.manhattan_snap_deg.to_radians()));
         if let Some((fit, values)) = plane.moments.fit(plane.plane.normal, gravity, manhattan) {
             plane.plane = fit;
             plane.spread_m = values[0].max(0.0).sqrt();

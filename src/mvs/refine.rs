@@ -134,8 +134,8 @@ pub type ExactCost<'a> = dyn Fn(usize, &[f32], &mut [f32]) + Sync + 'a;
 
 /// Refines `planes` (one per pixel of the curves' grid, target camera) in place. `confidence` is
 /// the curves' [`super::volume::curve_confidence`], the aggregation weight; `guide` is the
-/// working-resolution grey image; `exact` gives the direct-warp matching costs of a pixel ([`ExactCost`]). Returns the
-/// aggregated cost of the final plane per pixel.
+/// working-resolution grey image; `exact` gives the direct-warp matching costs of a pixel
+/// ([`ExactCost`]). Returns the aggregated cost of the final plane per pixel.
 pub fn refine(
     curves: &CostCurves,
     confidence: &[f32],
