@@ -38,7 +38,10 @@ pub struct ReconstructConfig {
     /// plane is below this. By default 0.06.
     pub planarity_gate: f32,
     /// Largest angle between the pooled normals of two regions merged into one plane, degrees (the
-    /// pooled normals of small regions are noisy; the union-planarity test decides). By default 25.
+    /// pooled normals of small regions are noisy: a thin stripe of a striped wall is 20–35° off in
+    /// azimuth; the planarity test of both sides against the union decides). By default 45
+    /// (measured on four synthetic rooms, 100 frames each: mean plane AP 0.441 at 45, 0.439 at 90;
+    /// 25 kept striped walls in pieces).
     pub merge_angle_deg: f32,
     /// Two regions merge when the median relative inverse-depth residual of their union to the
     /// union's pooled plane is below this. By default 0.05.
@@ -69,6 +72,11 @@ pub struct ReconstructConfig {
     pub min_reliable_fraction: f32,
 }
 
+/// Merging runs in passes of one merge per region (scores of touched regions go stale) until
+/// nothing merges, at most this many: a wall over-segmented into n stripes needs about log₂ n
+/// passes (the earlier fixed 3 left a striped wall in five or more pieces).
+const MAX_MERGE_PASSES: usize = 16;
+
 /// Pooling weight of an unreliable pixel relative to a reliable one (not 0, so that a region
 /// without any reliable pixel still pools its own planes).
 pub const UNRELIABLE_WEIGHT: f64 = 0.02;
@@ -80,7 +88,7 @@ impl Default for ReconstructConfig {
         Self {
             world_up: None,
             planarity_gate: 0.06,
-            merge_angle_deg: 25.0,
+            merge_angle_deg: 45.0,
             merge_depth: 0.05,
             merge_colour: 60.0,
             min_area: 0.004,
@@ -338,9 +346,10 @@ fn reconstruct_with_up(
     }
 
     // --- Merge adjacent candidates on one plane ---
-    // Two regions merge when their union is planar (median relative inverse-depth residual of the
-    // union's pixels to the pooled union plane below the gate), their normals agree and their mean
-    // colours are close (photometric consistency). Greedy, best union first, a few passes.
+    // Two regions merge when their union is planar (median relative inverse-depth residual of each
+    // region's pixels to the pooled union plane below the gate), their normals agree and their mean
+    // colours are close (photometric consistency). Greedy, best union first, in passes
+    // until nothing merges.
     let labels = det.labels.as_slice();
     let gwu = gw as usize;
     let mut pixels: Vec<Vec<(u32, u32)>> = vec![Vec::new(); cands.len()];
@@ -383,7 +392,7 @@ fn reconstruct_with_up(
     };
     let mut parent: Vec<usize> = (0..cands.len()).collect();
     let cos_gate = f64::from(config.merge_angle_deg).to_radians().cos();
-    for _pass in 0..3 {
+    for _pass in 0..MAX_MERGE_PASSES {
         let mut roots: Vec<(usize, usize)> = pairs
             .iter()
             .map(|&(a, b)| {
@@ -414,11 +423,13 @@ fn reconstruct_with_up(
                     atb: ca.atb + cb.atb,
                     ..Candidate::empty()
                 };
-                let members: Vec<usize> = ca.members.iter().chain(&cb.members).copied().collect();
-                let r = residual_of(union.q(), &members, false);
                 if cos <= cos_gate || colour >= f64::from(config.merge_colour) {
                     return None;
                 }
+                // Each side must lie on the union's plane: a median over the union alone lets a
+                // large floor swallow the small desk top parallel to it.
+                let q = union.q();
+                let r = residual_of(q, &ca.members, false).max(residual_of(q, &cb.members, false));
                 (r < config.merge_depth).then_some((r, a, b))
             })
             .collect();
@@ -859,6 +870,63 @@ mod tests {
         let (_, unweighted) = blank_wall(0.0);
         assert!(unweighted.planes.is_empty());
         assert_eq!(unweighted.rejected_nonplanar, 1);
+    }
+
+    /// A wall over-segmented into 16 thin vertical stripes (as the detector cuts striped wallpaper),
+    /// each stripe's MVS planes right along its centre line but turned up to ±21° about it (a thin region
+    /// does not pin its azimuth): the stripes merge back into one plane close to the truth.
+    #[test]
+    fn a_wall_cut_into_stripes_merges_back_into_one_plane() {
+        let (gw, gh, stripe) = (32u32, 12u32, 2u32);
+        let k = Intrinsics::new(60.0, 60.0, 63.5, 23.5, 128, 48).unwrap();
+        let frame =
+            PosedFrame::new(0, 0, image::RgbImage::new(128, 48), None, k, Pose::IDENTITY).unwrap();
+        let truth = DVec3::new(0.05, 0.0, 0.5); // q of a wall at 2 m, turned ~6° about the up axis
+        let n = gw / stripe;
+        let instances = (0..n)
+            .map(|i| {
+                let mask = Raster::from_fn(gw, gh, |x, _| x / stripe == i);
+                PlaneInstance {
+                    bbox: [i * stripe * 4, 0, (i + 1) * stripe * 4, 48],
+                    score: 0.5,
+                    soft: Raster::from_fn(gw, gh, |x, _| if x / stripe == i { 1.0 } else { 0.0 }),
+                    mask,
+                    class: None,
+                }
+            })
+            .collect();
+        let det = Detections {
+            frame_id: 0,
+            scale: 4,
+            labels: Raster::from_fn(gw, gh, |x, _| x / stripe),
+            instances,
+        };
+        let work = k.downscaled(4);
+        let plane_of_stripe = |i: u32| {
+            // Turned about the stripe's centre line of rays (a, b, 1): q + ε (1, 0, −a) agrees with
+            // q on every ray of that line.
+            let a = (f64::from(i * stripe + stripe / 2) - work.cx) / work.fx;
+            let eps = if i.is_multiple_of(2) { 0.2 } else { -0.2 };
+            truth + DVec3::new(1.0, 0.0, -a) * eps
+        };
+        let mvs = MvsOutput {
+            frame_id: 0,
+            work_intrinsics: work,
+            planes_work: Raster::from_fn(gw, gh, |x, _| {
+                (-plane_of_stripe(x / stripe)).as_vec3().to_array()
+            }),
+            confidence_work: Raster::filled(gw, gh, 1.0),
+            matchability_work: Raster::filled(gw, gh, 1.0),
+            depth: Raster::filled(128, 48, 2.0),
+            timings: Default::default(),
+        };
+        let turned = plane_of_stripe(n / 2).angle_between(truth).to_degrees();
+        assert!(turned > 15.0, "a central stripe is {turned}° off");
+        let rec = reconstruct(&frame, &det, &mvs, &ReconstructConfig::default());
+        assert_eq!(rec.planes.len(), 1, "one plane, not {}", rec.planes.len());
+        let q = -rec.planes[0].plane.p;
+        let angle = q.angle_between(truth).to_degrees();
+        assert!(angle < 1.0, "merged normal off by {angle}°");
     }
 
     #[test]
