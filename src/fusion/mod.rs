@@ -18,7 +18,8 @@
 //! spread, which would let one inconsistent plane absorb ever more observations. Observations that match nothing start a
 //! tentative plane. Planes touched in the frame are then tested against their neighbours with the
 //! same gates and merged when they are one plane (the older, confirmed id survives). A tentative plane
-//! becomes confirmed (event `Added`) after a few observations; one never confirmed within a number of
+//! becomes confirmed (event `Added`) after a few observations from cameras some way apart (twice
+//! the evidence for a plane neither level nor upright, where the world up is known); one never confirmed within a number of
 //! frames of its last sighting is removed (`Removed`), and so is any plane that later frames keep
 //! seeing through ([`PlaneMap::check_visibility`]: their measured depth lies well beyond it where it
 //! should block the view). Memory is bounded by the area seen: merging
@@ -65,6 +66,10 @@ pub struct FusionConfig {
     /// … and the cameras that saw it must lie at least this far apart, m: an MVS error repeats
     /// in neighbouring views of one spot, a real surface stays put as the camera moves.
     pub confirm_view_span_m: f64,
+    /// A plane that is neither level nor upright (beyond `gravity_snap_deg`, where the world up
+    /// is known) needs this many times the observations and the view span: indoors such planes
+    /// are rare, and far-wall MVS errors produce them. 1 turns it off.
+    pub confirm_slanted_factor: f64,
     /// A tentative plane unseen for this many frames is removed.
     pub tentative_ttl_frames: u64,
     /// Visibility check: a plane cell counts as seen through when a frame's measured depth at its
@@ -127,6 +132,7 @@ impl Default for FusionConfig {
             merge_min_cells: 10,
             confirm_observations: 5,
             confirm_view_span_m: 0.6,
+            confirm_slanted_factor: 2.0,
             tentative_ttl_frames: 30,
             see_through_rel: 0.25,
             see_support_rel: 0.05,
@@ -276,6 +282,16 @@ fn quadratic_form(c: &[[f64; 3]; 3], v: DVec3) -> f64 {
     (0..3)
         .map(|i| (0..3).map(|j| v[i] * c[i][j] * v[j]).sum::<f64>())
         .sum()
+}
+
+/// Whether a plane's world up is known and its normal lies more than `snap_deg` from both level
+/// and upright (so its fit was not held to gravity).
+fn is_slanted(plane: &GlobalPlane, snap_deg: f64) -> bool {
+    let snap = snap_deg.to_radians();
+    plane.up.is_some_and(|up| {
+        let c = plane.plane.normal.dot(up).abs();
+        snap > 0.0 && c <= snap.cos() && c >= snap.sin()
+    })
 }
 
 /// The gravity-constrained normal of a plane whose TLS normal `n` lies within `snap` radians of
@@ -825,9 +841,15 @@ impl PlaneMap {
             let Some(p) = self.planes.get_mut(&id) else {
                 continue;
             };
+            let evidence = if is_slanted(p, self.config.gravity_snap_deg) {
+                self.config.confirm_slanted_factor
+            } else {
+                1.0
+            };
             if !p.confirmed
-                && p.observations >= self.config.confirm_observations
-                && p.view_span_m >= self.config.confirm_view_span_m
+                && f64::from(p.observations)
+                    >= evidence * f64::from(self.config.confirm_observations)
+                && p.view_span_m >= evidence * self.config.confirm_view_span_m
             {
                 p.confirmed = true;
                 self.confirmed_len += 1;
@@ -1338,6 +1360,36 @@ mod tests {
         // 40° is neither: unchanged.
         let n = fused(40.0, Some(DVec3::Z));
         assert!((n.z.abs() - 40f64.to_radians().sin()).abs() < 1e-6, "{n}");
+    }
+
+    #[test]
+    fn a_slanted_plane_needs_twice_the_evidence_where_gravity_is_known() {
+        // Sightings 0.2 m apart (config: 3 sightings, 0.3 m): the frame of confirmation, if any.
+        let confirmed_at = |tilt_deg: f64, up: Option<DVec3>| {
+            let t = tilt_deg.to_radians();
+            let normal = DVec3::new(0.0, -t.cos(), t.sin());
+            let mut map = PlaneMap::new(config());
+            (0..8u64).find(|&f| {
+                let mut o = rect_obs(f, normal, DVec3::new(0.0, 2.0, 0.0), (3.0, 2.0), 0.0, 2.0);
+                o.up = up;
+                map.integrate(&[o])
+                    .events
+                    .iter()
+                    .any(|e| matches!(e, MapEvent::Added { .. }))
+            })
+        };
+        assert_eq!(
+            confirmed_at(0.0, Some(DVec3::Z)),
+            Some(2),
+            "upright: 3rd sighting"
+        );
+        assert_eq!(
+            confirmed_at(40.0, None),
+            Some(2),
+            "no up known: 3rd sighting"
+        );
+        // Slanted with the up known: 6 sightings and 0.6 m.
+        assert_eq!(confirmed_at(40.0, Some(DVec3::Z)), Some(5));
     }
 
     fn azimuth(deg: f64) -> DVec3 {
