@@ -11,19 +11,20 @@
 //! extent is an occupancy grid on the plane ([`extent`]).
 //!
 //! Per frame ([`PlaneMap::integrate`]): every observation looks up the planes whose cells share a
-//! voxel of a spatial hash with its points (so the cost does not grow with the map), and goes to the
-//! best one that passes three gates: normal angle, mean point-to-plane distance and overlap of its
-//! points with the plane's extent. The angle and offset gates widen with the plane's standard error
-//! and with the observation's depth (far planes tolerate more); they do not widen with the plane's
-//! spread, which would let one inconsistent plane absorb ever more observations. Observations that match nothing start a
-//! tentative plane. Planes touched in the frame are then tested against their neighbours with the
-//! same gates and merged when they are one plane (the older, confirmed id survives). A tentative plane
-//! becomes confirmed (event `Added`) after a few observations from cameras some way apart (twice
-//! the evidence for a plane neither level nor upright, where the world up is known); one never confirmed within a number of
-//! frames of its last sighting is removed (`Removed`), and so is any plane that later frames keep
-//! seeing through ([`PlaneMap::check_visibility`]: their measured depth lies well beyond it where it
-//! should block the view). Memory is bounded by the area seen: merging
-//! keeps one plane per surface, every extent is capped, and tentative planes expire.
+//! voxel of a spatial hash with its points (so the cost does not grow with the map), and goes to
+//! the best one that passes three gates: normal angle, mean point-to-plane distance and overlap of
+//! its points with the plane's extent. The angle and offset gates widen with the plane's standard
+//! error and with the observation's depth (far planes tolerate more); they do not widen with the
+//! plane's spread, which would let one inconsistent plane absorb ever more observations.
+//! Observations that match nothing start a tentative plane. Planes touched in the frame are then
+//! tested against their neighbours with the same gates and merged when they are one plane (the
+//! older, confirmed id survives). A tentative plane becomes confirmed (event `Added`) after a few
+//! observations from cameras some way apart (twice the evidence for a plane neither level nor
+//! upright, where the world up is known); one never confirmed within a number of frames of its
+//! last sighting is removed (`Removed`), and so is any plane that later frames keep seeing through
+//! ([`PlaneMap::check_visibility`]: their measured depth lies well beyond it where it should block
+//! the view). Memory is bounded by the area seen: merging keeps one plane per surface, every
+//! extent is capped, and tentative planes expire.
 
 pub mod extent;
 pub mod observation;
@@ -284,14 +285,23 @@ fn quadratic_form(c: &[[f64; 3]; 3], v: DVec3) -> f64 {
         .sum()
 }
 
-/// Whether a plane's world up is known and its normal lies more than `snap_deg` from both level
-/// and upright (so its fit was not held to gravity).
-fn is_slanted(plane: &GlobalPlane, snap_deg: f64) -> bool {
-    let snap = snap_deg.to_radians();
-    plane.up.is_some_and(|up| {
-        let c = plane.plane.normal.dot(up).abs();
-        snap > 0.0 && c <= snap.cos() && c >= snap.sin()
-    })
+/// How a normal whose cosine with the world up is `cos_up` stands to gravity, with a hold of
+/// `snap` radians: level, upright, or neither (slanted).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum GravityHold {
+    Level,
+    Upright,
+    Slanted,
+}
+
+fn gravity_hold(cos_up: f64, snap: f64) -> GravityHold {
+    if cos_up.abs() > snap.cos() {
+        GravityHold::Level
+    } else if cos_up.abs() < snap.sin() {
+        GravityHold::Upright
+    } else {
+        GravityHold::Slanted
+    }
 }
 
 /// The gravity-constrained normal of a plane whose TLS normal `n` lies within `snap` radians of
@@ -299,11 +309,10 @@ fn is_slanted(plane: &GlobalPlane, snap_deg: f64) -> bool {
 /// variance of the scatter `c`); `None` for other planes.
 fn snapped_normal(c: &[[f64; 3]; 3], n: DVec3, up: DVec3, snap: f64) -> Option<DVec3> {
     let cos_up = n.dot(up);
-    if cos_up.abs() > snap.cos() {
-        return Some(up * cos_up.signum());
-    }
-    if cos_up.abs() >= snap.sin() {
-        return None;
+    match gravity_hold(cos_up, snap) {
+        GravityHold::Level => return Some(up * cos_up.signum()),
+        GravityHold::Slanted => return None,
+        GravityHold::Upright => {}
     }
     // Least variance over the unit directions a·cos θ + b·sin θ in the horizontal plane: the
     // smaller eigenvector of the 2×2 restriction of C.
@@ -716,6 +725,23 @@ impl PlaneMap {
         }
     }
 
+    /// Whether a tentative plane has been seen often enough from cameras far enough apart; a plane
+    /// neither level nor upright (world up known) needs `confirm_slanted_factor` times both.
+    fn has_confirming_evidence(config: &FusionConfig, plane: &GlobalPlane) -> bool {
+        let snap = config.gravity_snap_deg.to_radians();
+        let slanted = snap > 0.0
+            && plane.up.is_some_and(|up| {
+                gravity_hold(plane.plane.normal.dot(up), snap) == GravityHold::Slanted
+            });
+        let factor = if slanted {
+            config.confirm_slanted_factor
+        } else {
+            1.0
+        };
+        f64::from(plane.observations) >= factor * f64::from(config.confirm_observations)
+            && plane.view_span_m >= factor * config.confirm_view_span_m
+    }
+
     fn angle_gate(&self, plane: &GlobalPlane) -> f64 {
         self.config.angle_gate_deg.to_radians() + 2.0 * plane.normal_sigma_deg().to_radians()
     }
@@ -841,16 +867,7 @@ impl PlaneMap {
             let Some(p) = self.planes.get_mut(&id) else {
                 continue;
             };
-            let evidence = if is_slanted(p, self.config.gravity_snap_deg) {
-                self.config.confirm_slanted_factor
-            } else {
-                1.0
-            };
-            if !p.confirmed
-                && f64::from(p.observations)
-                    >= evidence * f64::from(self.config.confirm_observations)
-                && p.view_span_m >= evidence * self.config.confirm_view_span_m
-            {
+            if !p.confirmed && Self::has_confirming_evidence(&self.config, p) {
                 p.confirmed = true;
                 self.confirmed_len += 1;
                 out.events.push(MapEvent::Added { id });
@@ -1331,18 +1348,30 @@ mod tests {
         }
     }
 
+    /// Sighting `frame_id` of a 3 m × 2 m plane through (0, 2, 0) whose normal is `tilt_deg` off
+    /// the wall normal −y towards +z, with the world up known or not.
+    fn tilted_obs(frame_id: u64, tilt_deg: f64, up: Option<DVec3>) -> PlaneObservation {
+        let t = tilt_deg.to_radians();
+        let normal = DVec3::new(0.0, -t.cos(), t.sin());
+        let mut o = rect_obs(
+            frame_id,
+            normal,
+            DVec3::new(0.0, 2.0, 0.0),
+            (3.0, 2.0),
+            0.0,
+            2.0,
+        );
+        o.up = up;
+        o
+    }
+
     #[test]
     fn the_gravity_constrained_fit_holds_near_level_and_upright_normals_and_leaves_slanted_ones() {
-        // Sightings of one plane whose normal is `tilt_deg` off the wall normal −y towards +z, with
-        // the world up +z known (snap 15°) or not.
+        // Three sightings, with the world up +z known (snap 15°) or not.
         let fused = |tilt_deg: f64, up: Option<DVec3>| {
-            let t = tilt_deg.to_radians();
-            let normal = DVec3::new(0.0, -t.cos(), t.sin());
             let mut map = PlaneMap::new(config());
             for f in 0..3 {
-                let mut o = rect_obs(f, normal, DVec3::new(0.0, 2.0, 0.0), (3.0, 2.0), 0.0, 2.0);
-                o.up = up;
-                map.integrate(&[o]);
+                map.integrate(&[tilted_obs(f, tilt_deg, up)]);
             }
             let planes: Vec<&GlobalPlane> = map.planes().collect();
             assert_eq!(planes.len(), 1);
@@ -1366,13 +1395,9 @@ mod tests {
     fn a_slanted_plane_needs_twice_the_evidence_where_gravity_is_known() {
         // Sightings 0.2 m apart (config: 3 sightings, 0.3 m): the frame of confirmation, if any.
         let confirmed_at = |tilt_deg: f64, up: Option<DVec3>| {
-            let t = tilt_deg.to_radians();
-            let normal = DVec3::new(0.0, -t.cos(), t.sin());
             let mut map = PlaneMap::new(config());
             (0..8u64).find(|&f| {
-                let mut o = rect_obs(f, normal, DVec3::new(0.0, 2.0, 0.0), (3.0, 2.0), 0.0, 2.0);
-                o.up = up;
-                map.integrate(&[o])
+                map.integrate(&[tilted_obs(f, tilt_deg, up)])
                     .events
                     .iter()
                     .any(|e| matches!(e, MapEvent::Added { .. }))
