@@ -40,6 +40,7 @@ fn patch(
         weights: vec![1.0; points.len()],
         points,
         median_depth_m: 2.5,
+        normal_sigma_rad: 0.0,
         camera,
         up: Some(DVec3::Z),
     }

@@ -163,6 +163,7 @@ mod tests {
                 weights: vec![1.0; points.len()],
                 points: points.clone(),
                 median_depth_m: 1.5,
+                normal_sigma_rad: 0.0,
                 camera: DVec3::new(f as f64 * 0.2, 0.0, 1.5),
                 up: None,
             }]);

@@ -107,6 +107,19 @@ pub struct FusionConfig {
     /// angles. Needs the world up and `gravity_snap_deg` > 0 (only planes held upright vote or
     /// are held); 0 turns it off.
     pub manhattan_snap_deg: f64,
+    /// An observation whose normal standard error (`PlaneObservation::normal_sigma_rad`) exceeds
+    /// this many degrees may join a plane but never starts one: on 300-frame synthetic rooms,
+    /// per-frame planes with a standard error of 5–10° are more than 10° off in 20–50 % of cases,
+    /// beyond 10° in 55–90 %, under 5° in under 3 %. By default 7 (10 and 15 measured lower map
+    /// precision at equal recall). 90 turns it off.
+    pub found_max_sigma_deg: f64,
+    /// The angle gate of an association is widened by this many times the observation's normal
+    /// standard error, so an uncertain sighting can still join the plane its points lie on.
+    pub obs_sigma_gate: f64,
+    /// An observation's point weights are scaled by `1 / (1 + (σ / this)²)` (σ its normal
+    /// standard error, degrees): uncertain sightings add extent but barely move the fit.
+    /// 0 turns the scaling off.
+    pub obs_sigma_weight_deg: f64,
 }
 
 /// The map's Manhattan frame is re-estimated every this many frames (it moves slowly, and the
@@ -147,6 +160,9 @@ impl Default for FusionConfig {
             simplify_cells: 0.75,
             gravity_snap_deg: 15.0,
             manhattan_snap_deg: 12.0,
+            found_max_sigma_deg: 7.0,
+            obs_sigma_gate: 2.0,
+            obs_sigma_weight_deg: 5.0,
         }
     }
 }
@@ -799,7 +815,7 @@ impl PlaneMap {
                 };
                 let g = self.test(plane, obs.plane.normal, &samples);
                 let (ga, go) = (
-                    self.angle_gate(plane),
+                    self.angle_gate(plane) + self.config.obs_sigma_gate * obs.normal_sigma_rad,
                     self.offset_gate(plane, obs.median_depth_m),
                 );
                 if g.angle_rad < ga && g.distance_m < go && g.overlap >= self.config.min_overlap {
@@ -811,7 +827,10 @@ impl PlaneMap {
             }
             let id = match best {
                 Some((_, id)) => id,
-                None => self.create(obs),
+                None if obs.normal_sigma_rad <= self.config.found_max_sigma_deg.to_radians() => {
+                    self.create(obs)
+                }
+                None => continue,
             };
             self.absorb_observation(id, obs);
             match touched.iter_mut().find(|(t, _, _)| *t == id) {
@@ -1135,8 +1154,15 @@ impl PlaneMap {
         let Some(plane) = self.planes.get_mut(&id) else {
             return;
         };
-        let m = Moments::of(&obs.points, &obs.weights);
-        let n_points = obs.points.len() as f64;
+        let certainty = if self.config.obs_sigma_weight_deg > 0.0 {
+            1.0 / (1.0
+                + (obs.normal_sigma_rad / self.config.obs_sigma_weight_deg.to_radians()).powi(2))
+        } else {
+            1.0
+        };
+        let weights: Vec<f64> = obs.weights.iter().map(|w| w * certainty).collect();
+        let m = Moments::of(&obs.points, &weights);
+        let n_points = obs.points.len() as f64 * certainty;
         blend_colour(&mut plane.colour, plane.weight, obs.colour, m.w);
         plane.moments.merge(&m);
         plane.weight += m.w;
@@ -1313,6 +1339,7 @@ mod tests {
             weights: vec![1.0; points.len()],
             points,
             median_depth_m: depth,
+            normal_sigma_rad: 0.0,
             camera: DVec3::new(frame_id as f64 * 0.2, 0.0, 1.0),
             up: None,
         }
@@ -1510,6 +1537,62 @@ mod tests {
             snapped_normal(&c, slanted, DVec3::Z, 15f64.to_radians()),
             None
         );
+    }
+
+    #[test]
+    fn an_uncertain_sighting_never_starts_a_plane_but_joins_the_one_its_points_lie_on() {
+        // A 3 m × 0.12 m stripe on the wall y = 2 whose normal is 30° off across it (a thin
+        // stripe does not fix its tilt), with a standard error of 20°: its points stay within
+        // 6 cm of the wall.
+        let stripe = |frame_id| {
+            let t = 30f64.to_radians();
+            let normal = DVec3::new(0.0, -t.cos(), t.sin());
+            let mut o = rect_obs(
+                frame_id,
+                normal,
+                DVec3::new(0.0, 2.0, 0.5),
+                (3.0, 0.12),
+                0.0,
+                2.0,
+            );
+            o.normal_sigma_rad = 20f64.to_radians();
+            o
+        };
+        let turn_after_stripes = |config: FusionConfig| {
+            let mut map = PlaneMap::new(config);
+            map.integrate(&[stripe(0)]);
+            assert!(map.is_empty(), "an uncertain sighting started a plane");
+            for f in 1..3 {
+                map.integrate(&[tilted_obs(f, 0.0, None)]);
+            }
+            for f in 3..6 {
+                map.integrate(&[stripe(f)]);
+            }
+            let planes: Vec<&GlobalPlane> = map.planes().collect();
+            assert_eq!(planes.len(), 1);
+            (
+                planes[0].observations,
+                planes[0].plane.normal.dot(DVec3::NEG_Y).acos().to_degrees(),
+            )
+        };
+        // The gate is 10° + 2 × 20°, so the stripes join the wall; each weighs 1 / (1 + (20/5)²)
+        // of a certain sighting's points, and the wall turns by 0.014° instead of 0.20°.
+        let (observations, weighted) = turn_after_stripes(config());
+        assert_eq!(observations, 5);
+        let (_, unweighted) = turn_after_stripes(FusionConfig {
+            obs_sigma_weight_deg: 0.0,
+            ..config()
+        });
+        assert!(
+            weighted < 0.1 && unweighted > 10.0 * weighted,
+            "turned {weighted}° weighted, {unweighted}° not"
+        );
+        // Without the widening the stripes are too far off in angle and are dropped.
+        let (observations, _) = turn_after_stripes(FusionConfig {
+            obs_sigma_gate: 0.0,
+            ..config()
+        });
+        assert_eq!(observations, 2);
     }
 
     #[test]

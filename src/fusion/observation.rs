@@ -4,11 +4,15 @@
 use crate::classes::PlaneClass;
 use crate::frame::PosedFrame;
 use crate::geometry::WorldPlane;
-use crate::geometry::plane::depth_from_plane_ray;
+use crate::geometry::plane::{depth_from_plane_ray, symmetric_eigen3};
 use crate::raster::DepthMap;
 use crate::reconstruct::Reconstruction;
 use glam::DVec3;
 use serde::{Deserialize, Serialize};
+
+/// |cos| within which a normal counts as held to the world up (level) or to its horizontal plane
+/// (upright) by reconstruction, which sets such normals exactly.
+const HELD_TOLERANCE: f64 = 1e-6;
 
 /// What turns a reconstructed plane into an observation.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -60,6 +64,11 @@ pub struct PlaneObservation {
     pub weights: Vec<f64>,
     /// Median depth of its points, m (gates scale with it: far planes tolerate more).
     pub median_depth_m: f64,
+    /// Standard error of the plane's normal from this one view, radians: the RMS of the frame's own
+    /// MVS depth about the plane (perpendicular to it), over the points' spread along their
+    /// narrowest in-plane direction. A thin stripe cannot fix its tilt across itself; the per-pixel
+    /// errors of MVS are correlated, so this is not divided by √n.
+    pub normal_sigma_rad: f64,
     /// Camera centre of the frame, world.
     pub camera: DVec3,
     /// World up (unit) as the frame's reconstruction knew it, `None` where unknown.
@@ -89,6 +98,7 @@ pub fn observe(
         let mut points = Vec::new();
         let mut weights = Vec::new();
         let mut depths = Vec::new();
+        let mut residual_sq = 0.0;
         let mut colour = DVec3::ZERO;
         for y in 0..gh {
             for x in 0..gw {
@@ -110,9 +120,11 @@ pub fn observe(
                     px.min(pixel_depth.width().saturating_sub(1)),
                     py.min(pixel_depth.height().saturating_sub(1)),
                 );
-                if (f64::from(*measured) - d).abs() > config.support_rel * d {
+                let residual = f64::from(*measured) - d;
+                if residual.abs() > config.support_rel * d {
                     continue;
                 }
+                residual_sq += (residual * n_cam.dot(ray) / ray.length()).powi(2);
                 points.push(pose.transform_point(ray * d));
                 weights.push(f64::from(p.score) / (d * d).max(0.25));
                 depths.push(d);
@@ -128,6 +140,12 @@ pub fn observe(
         // Orient the normal towards the camera: both faces of a thin object stay distinct planes.
         let towards_camera = camera - points[0];
         colour /= points.len() as f64;
+        let normal_sigma_rad = normal_sigma(
+            &points,
+            world.normal,
+            rec.world_up,
+            (residual_sq / points.len() as f64).sqrt(),
+        );
         out.push(PlaneObservation {
             frame_id: frame.id,
             timestamp_ns: frame.timestamp_ns,
@@ -138,9 +156,79 @@ pub fn observe(
             points,
             weights,
             median_depth_m,
+            normal_sigma_rad,
             camera,
             up: rec.world_up,
         });
     }
     out
+}
+
+/// The normal's standard error, radians, of a plane through `points` (normal `normal`) when the
+/// depth behind it scatters by `rms_m` perpendicular to it: `atan(rms / σ)`, with σ the points'
+/// spread along the direction in which a tilt is free. That is the narrowest in-plane direction,
+/// or, where reconstruction held the normal to the world `up`, the horizontal in-plane direction
+/// for an upright plane (only its azimuth is free) and none for a level one (0).
+fn normal_sigma(points: &[DVec3], normal: DVec3, up: Option<DVec3>, rms_m: f64) -> f64 {
+    let n = points.len().max(1) as f64;
+    let mean = points.iter().sum::<DVec3>() / n;
+    let free_spread_sq = match up.map(|u| u.dot(normal).abs()) {
+        Some(c) if c > 1.0 - HELD_TOLERANCE => return 0.0,
+        Some(c) if c < HELD_TOLERANCE => {
+            let Some(h) = up.and_then(|u| u.cross(normal).try_normalize()) else {
+                return 0.0;
+            };
+            points
+                .iter()
+                .map(|p| (*p - mean).dot(h).powi(2))
+                .sum::<f64>()
+                / n
+        }
+        _ => {
+            let mut scatter = [[0.0; 3]; 3];
+            for p in points {
+                let d = (*p - mean).to_array();
+                for (i, row) in scatter.iter_mut().enumerate() {
+                    for (j, v) in row.iter_mut().enumerate() {
+                        *v += d[i] * d[j] / n;
+                    }
+                }
+            }
+            // Points lie on the plane: eigenvalue 0 is across it, 1 the narrowest in-plane one.
+            symmetric_eigen3(scatter).0[1]
+        }
+    };
+    rms_m.atan2(free_spread_sq.max(0.0).sqrt())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Points on the plane z = 0 at x ∈ {0, 0.1, …, 1}, y ∈ {0, 0.05, 0.1}.
+    fn stripe() -> Vec<DVec3> {
+        (0..=10)
+            .flat_map(|i| (0..3).map(move |j| DVec3::new(0.1 * i as f64, 0.05 * j as f64, 0.0)))
+            .collect()
+    }
+
+    #[test]
+    fn the_normal_sigma_is_the_depth_scatter_over_the_spread_where_a_tilt_is_free() {
+        // Across the stripe (y) the variance is (0 + 0.05² + 0.1²)/3 − 0.05² = 0.05²·2/3.
+        let sd_y = 0.05 * (2.0f64 / 3.0).sqrt();
+        let free = normal_sigma(&stripe(), DVec3::Z, None, 0.01);
+        assert!((free - (0.01 / sd_y).atan()).abs() < 1e-9, "{free}");
+        // Held level by reconstruction: nothing is free.
+        assert_eq!(normal_sigma(&stripe(), DVec3::Z, Some(DVec3::Z), 0.01), 0.0);
+        // The same points as an upright plane (up +y): only the azimuth is free, and the
+        // horizontal in-plane direction is x, along which the stripe is long.
+        let sd_x = (((0..=10)
+            .map(|i| (0.1 * i as f64 - 0.5).powi(2))
+            .sum::<f64>())
+            / 11.0)
+            .sqrt();
+        let upright = normal_sigma(&stripe(), DVec3::Z, Some(DVec3::Y), 0.01);
+        assert!((upright - (0.01 / sd_x).atan()).abs() < 1e-9, "{upright}");
+        assert!(upright < free / 4.0);
+    }
 }
