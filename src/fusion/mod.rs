@@ -67,6 +67,11 @@ pub struct FusionConfig {
     /// … and the cameras that saw it must lie at least this far apart, m: an MVS error repeats
     /// in neighbouring views of one spot, a real surface stays put as the camera moves.
     pub confirm_view_span_m: f64,
+    /// … or, if less, this fraction of the plane's mean viewing depth (the cameras' parallax
+    /// across a near plane): a box top seen from 1.9 m by cameras 0.53 m apart was never
+    /// confirmed. By default 0.2 (0.25 and 0.15 measured too: on four 300-frame rooms recall
+    /// 0.268 → 0.305 with 0.2 or 0.15, 0.282 with 0.25; precision 0.804 → 0.783). 0 turns it off.
+    pub confirm_parallax: f64,
     /// A plane that is neither level nor upright (beyond `gravity_snap_deg`, where the world up
     /// is known) needs this many times the observations and the view span: indoors such planes
     /// are rare, and far-wall MVS errors produce them. 1 turns it off.
@@ -146,6 +151,7 @@ impl Default for FusionConfig {
             merge_min_cells: 10,
             confirm_observations: 5,
             confirm_view_span_m: 0.6,
+            confirm_parallax: 0.2,
             confirm_slanted_factor: 2.0,
             tentative_ttl_frames: 30,
             see_through_rel: 0.25,
@@ -415,6 +421,9 @@ pub struct GlobalPlane {
     pub first_camera: DVec3,
     /// Largest distance of an observing camera from `first_camera`, m.
     pub view_span_m: f64,
+    /// Sum over observations of their median depth, m (the mean viewing depth is this over
+    /// `observations`).
+    depth_sum_m: f64,
     /// Occupancy on the plane.
     pub extent: Extent,
     moments: Moments,
@@ -754,8 +763,16 @@ impl PlaneMap {
         } else {
             1.0
         };
+        let mean_depth_m = plane.depth_sum_m / f64::from(plane.observations.max(1));
+        let span_m = if config.confirm_parallax > 0.0 {
+            config
+                .confirm_view_span_m
+                .min(config.confirm_parallax * mean_depth_m)
+        } else {
+            config.confirm_view_span_m
+        };
         f64::from(plane.observations) >= factor * f64::from(config.confirm_observations)
-            && plane.view_span_m >= factor * config.confirm_view_span_m
+            && plane.view_span_m >= factor * span_m
     }
 
     fn angle_gate(&self, plane: &GlobalPlane) -> f64 {
@@ -1076,6 +1093,7 @@ impl PlaneMap {
                 confirmed: false,
                 first_camera: obs.camera,
                 view_span_m: 0.0,
+                depth_sum_m: 0.0,
                 extent: Extent::new(
                     PlaneBasis::new(obs.plane.normal, origin),
                     self.config.cell_m,
@@ -1168,6 +1186,7 @@ impl PlaneMap {
         plane.weight += m.w;
         plane.votes[usize::from(obs.class.id() - 1)] += f64::from(obs.score) * n_points;
         plane.observations += 1;
+        plane.depth_sum_m += obs.median_depth_m;
         plane.last_seen = Sighting {
             frame_id: obs.frame_id,
             timestamp_ns: obs.timestamp_ns,
@@ -1237,6 +1256,7 @@ impl PlaneMap {
             *v += o;
         }
         k.observations += g.observations;
+        k.depth_sum_m += g.depth_sum_m;
         if g.first_seen.frame_id < k.first_seen.frame_id {
             k.first_seen = g.first_seen;
         }
@@ -1616,6 +1636,30 @@ mod tests {
         assert!((area - 3.0 * 2.0).abs() < 0.5, "{area}");
         let events = map.integrate(&[wall(3, 0.5, 1.0, 0.0)]).events;
         assert_eq!(events, vec![MapEvent::Updated { id: 1 }]);
+    }
+
+    #[test]
+    fn a_near_plane_confirms_with_less_camera_travel_than_a_far_one() {
+        // Cameras 0.2 m apart per sighting; 3 sightings needed. Seen from 1 m the span needed is
+        // min(0.6, 0.2 × 1) = 0.2 m (reached at the 3rd sighting, 0.4 m); from 4 m it is
+        // min(0.6, 0.8) = 0.6 m (the 4th).
+        let confirmed_at = |depth: f64| {
+            let mut map = PlaneMap::new(FusionConfig {
+                confirm_observations: 3,
+                ..FusionConfig::default()
+            });
+            (0..8u64)
+                .find(|&f| {
+                    let mut o = wall(f, 0.0, 3.0, 0.0);
+                    o.median_depth_m = depth;
+                    map.integrate(&[o])
+                        .events
+                        .contains(&MapEvent::Added { id: 1 })
+                })
+                .map(|f| f + 1)
+        };
+        assert_eq!(confirmed_at(1.0), Some(3));
+        assert_eq!(confirmed_at(4.0), Some(4));
     }
 
     #[test]
