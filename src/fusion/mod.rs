@@ -113,10 +113,10 @@ pub struct FusionConfig {
     /// are held); 0 turns it off.
     pub manhattan_snap_deg: f64,
     /// An observation whose normal standard error (`PlaneObservation::normal_sigma_rad`) exceeds
-    /// this many degrees may join a plane but never starts one: on 300-frame synthetic rooms,
-    /// per-frame planes with a standard error of 5–10° are more than 10° off in 20–50 % of cases,
-    /// beyond 10° in 55–90 %, under 5° in under 3 %. By default 7 (10 and 15 measured lower map
-    /// precision at equal recall). 90 turns it off.
+    /// this many degrees may join a plane but never starts one: on 300-frame synthetic rooms
+    /// (seeds 1, 5, 7), per-frame planes with a standard error of 5–10° are more than 10° off in
+    /// 10–54 % of cases, beyond 10° in 56–95 %, under 5° in at most 3 %. By default 7 (mean map
+    /// precision on four rooms 0.804; 10 gave 0.685, 15 gave 0.560). 90 turns it off.
     pub found_max_sigma_deg: f64,
     /// The angle gate of an association is widened by this many times the observation's normal
     /// standard error, so an uncertain sighting can still join the plane its points lie on.
@@ -246,6 +246,18 @@ impl Moments {
         Self { w, mean, scatter }
     }
 
+    /// The same points with every weight multiplied by `k` (the mean does not move).
+    fn scaled(mut self, k: f64) -> Self {
+        self.w *= k;
+        self.scatter = self.scatter.map(|row| row.map(|v| v * k));
+        self
+    }
+
+    /// The weighted covariance `scatter / w` (only meaningful for `w` > 0).
+    fn covariance(&self) -> [[f64; 3]; 3] {
+        self.scatter.map(|row| row.map(|v| v / self.w))
+    }
+
     fn merge(&mut self, o: &Moments) {
         let w = self.w + o.w;
         if w <= 0.0 {
@@ -277,7 +289,7 @@ impl Moments {
         if self.w <= 0.0 {
             return None;
         }
-        let c = self.scatter.map(|row| row.map(|v| v / self.w));
+        let c = self.covariance();
         let (mut values, vectors) = symmetric_eigen3(c);
         if !(values[2].is_finite() && values[1] > 1e-10) {
             return None;
@@ -1178,8 +1190,7 @@ impl PlaneMap {
         } else {
             1.0
         };
-        let weights: Vec<f64> = obs.weights.iter().map(|w| w * certainty).collect();
-        let m = Moments::of(&obs.points, &weights);
+        let m = Moments::of(&obs.points, &obs.weights).scaled(certainty);
         let n_points = obs.points.len() as f64 * certainty;
         blend_colour(&mut plane.colour, plane.weight, obs.colour, m.w);
         plane.moments.merge(&m);
@@ -1395,19 +1406,23 @@ mod tests {
         }
     }
 
+    /// Sighting `frame_id` of a `size` rectangle from `origin` whose normal is `tilt_deg` off the
+    /// wall normal −y towards +z, seen from 2 m.
+    fn tilted_rect(
+        frame_id: u64,
+        tilt_deg: f64,
+        origin: DVec3,
+        size: (f64, f64),
+    ) -> PlaneObservation {
+        let t = tilt_deg.to_radians();
+        let normal = DVec3::new(0.0, -t.cos(), t.sin());
+        rect_obs(frame_id, normal, origin, size, 0.0, 2.0)
+    }
+
     /// Sighting `frame_id` of a 3 m × 2 m plane through (0, 2, 0) whose normal is `tilt_deg` off
     /// the wall normal −y towards +z, with the world up known or not.
     fn tilted_obs(frame_id: u64, tilt_deg: f64, up: Option<DVec3>) -> PlaneObservation {
-        let t = tilt_deg.to_radians();
-        let normal = DVec3::new(0.0, -t.cos(), t.sin());
-        let mut o = rect_obs(
-            frame_id,
-            normal,
-            DVec3::new(0.0, 2.0, 0.0),
-            (3.0, 2.0),
-            0.0,
-            2.0,
-        );
+        let mut o = tilted_rect(frame_id, tilt_deg, DVec3::new(0.0, 2.0, 0.0), (3.0, 2.0));
         o.up = up;
         o
     }
@@ -1565,16 +1580,7 @@ mod tests {
         // stripe does not fix its tilt), with a standard error of 20°: its points stay within
         // 6 cm of the wall.
         let stripe = |frame_id| {
-            let t = 30f64.to_radians();
-            let normal = DVec3::new(0.0, -t.cos(), t.sin());
-            let mut o = rect_obs(
-                frame_id,
-                normal,
-                DVec3::new(0.0, 2.0, 0.5),
-                (3.0, 0.12),
-                0.0,
-                2.0,
-            );
+            let mut o = tilted_rect(frame_id, 30.0, DVec3::new(0.0, 2.0, 0.5), (3.0, 0.12));
             o.normal_sigma_rad = 20f64.to_radians();
             o
         };

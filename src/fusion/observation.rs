@@ -1,6 +1,7 @@
 //! One frame's reconstructed planes as world-frame observations for the map: the plane oriented
 //! towards the camera, and the 3D points where its mask's pixels meet it (the evidence of extent).
 
+use super::{Moments, quadratic_form};
 use crate::classes::PlaneClass;
 use crate::frame::PosedFrame;
 use crate::geometry::WorldPlane;
@@ -170,33 +171,21 @@ pub fn observe(
 /// or, where reconstruction held the normal to the world `up`, the horizontal in-plane direction
 /// for an upright plane (only its azimuth is free) and none for a level one (0).
 fn normal_sigma(points: &[DVec3], normal: DVec3, up: Option<DVec3>, rms_m: f64) -> f64 {
-    let n = points.len().max(1) as f64;
-    let mean = points.iter().sum::<DVec3>() / n;
+    let moments = Moments::of(points, &vec![1.0; points.len()]);
+    if moments.w <= 0.0 {
+        return 0.0;
+    }
+    let covariance = moments.covariance();
     let free_spread_sq = match up.map(|u| u.dot(normal).abs()) {
         Some(c) if c > 1.0 - HELD_TOLERANCE => return 0.0,
         Some(c) if c < HELD_TOLERANCE => {
             let Some(h) = up.and_then(|u| u.cross(normal).try_normalize()) else {
                 return 0.0;
             };
-            points
-                .iter()
-                .map(|p| (*p - mean).dot(h).powi(2))
-                .sum::<f64>()
-                / n
+            quadratic_form(&covariance, h)
         }
-        _ => {
-            let mut scatter = [[0.0; 3]; 3];
-            for p in points {
-                let d = (*p - mean).to_array();
-                for (i, row) in scatter.iter_mut().enumerate() {
-                    for (j, v) in row.iter_mut().enumerate() {
-                        *v += d[i] * d[j] / n;
-                    }
-                }
-            }
-            // Points lie on the plane: eigenvalue 0 is across it, 1 the narrowest in-plane one.
-            symmetric_eigen3(scatter).0[1]
-        }
+        // Points lie on the plane: eigenvalue 0 is across it, 1 the narrowest in-plane one.
+        _ => symmetric_eigen3(covariance).0[1],
     };
     rms_m.atan2(free_spread_sq.max(0.0).sqrt())
 }
