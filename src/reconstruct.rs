@@ -18,7 +18,7 @@
 use crate::classes::PlaneClass;
 use crate::detect::{Detections, PlaneInstance};
 use crate::frame::PosedFrame;
-use crate::geometry::{CamPlane, UpEstimator, WorldPlane};
+use crate::geometry::{CamPlane, FloorEstimator, UpEstimator, WorldPlane};
 use crate::mvs::MvsOutput;
 use crate::raster::{DepthMap, Raster};
 use glam::{DVec3, Vec3};
@@ -80,6 +80,8 @@ const MAX_MERGE_PASSES: usize = 16;
 /// Pooling weight of an unreliable pixel relative to a reliable one (not 0, so that a region
 /// without any reliable pixel still pools its own planes).
 pub const UNRELIABLE_WEIGHT: f64 = 0.02;
+/// A horizontal surface less than this above the floor is floor, metres.
+const FLOOR_HEIGHT_M: f64 = 0.15;
 /// Fewest reliable pixels for a residual median over them alone.
 pub const MIN_RELIABLE: usize = 12;
 
@@ -225,6 +227,7 @@ fn union_find_root(parent: &mut [usize], mut x: usize) -> usize {
 pub struct Reconstructor {
     config: ReconstructConfig,
     up: UpEstimator,
+    floor: FloorEstimator,
 }
 
 impl Reconstructor {
@@ -233,6 +236,7 @@ impl Reconstructor {
         Self {
             config,
             up: UpEstimator::new(),
+            floor: FloorEstimator::new(),
         }
     }
 
@@ -251,7 +255,8 @@ impl Reconstructor {
         if known_up(&self.config).is_none() {
             self.up.observe(&frame.world_from_cam);
         }
-        reconstruct_with_up(frame, det, mvs, &self.config, self.world_up())
+        let up = self.world_up();
+        reconstruct_with_up(frame, det, mvs, &self.config, up, &mut self.floor)
     }
 }
 
@@ -273,13 +278,15 @@ pub fn reconstruct(
     Reconstructor::new(*config).reconstruct(frame, det, mvs)
 }
 
-/// [`reconstruct`] with the world up (unit) given, `None` = unknown (no gravity classes or snapping).
+/// [`reconstruct`] with the world up (unit) given, `None` = unknown (no gravity classes or snapping),
+/// and the floor height seen by the stream so far (updated with this frame's).
 fn reconstruct_with_up(
     frame: &PosedFrame,
     det: &Detections,
     mvs: &MvsOutput,
     config: &ReconstructConfig,
     world_up: Option<DVec3>,
+    floor: &mut FloorEstimator,
 ) -> Reconstruction {
     let (gw, gh) = det.labels.size();
     let k_grid = frame.intrinsics.downscaled(det.scale);
@@ -532,17 +539,34 @@ fn reconstruct_with_up(
         });
     }
 
-    // Floor: the farthest horizontal plane below the camera (its distance is the camera height).
+    // Floor: the farthest large horizontal plane below the camera (its distance is the camera
+    // height) where it is the floor the stream has seen, or lower; where the frame's lowest surface
+    // is clearly above that floor (a close look at a sofa), the stream's floor.
     let horizontal_below = |q: DVec3| -> Option<f64> {
         let up = up_cam?;
         let n = q.try_normalize()?; // points from the camera towards the plane
         (n.dot(-up) > 25f64.to_radians().cos()).then(|| 1.0 / q.length())
     };
-    let camera_height = kept
+    let lowest = kept
         .iter()
         .filter(|k| k.area as f64 > 0.03 * n_grid as f64)
-        .filter_map(|k| horizontal_below(k.q))
-        .fold(None, |m: Option<f64>, d| Some(m.map_or(d, |m| m.max(d))));
+        .filter_map(|k| Some((horizontal_below(k.q)?, k.area as f64 / n_grid as f64)))
+        .max_by(|a, b| a.0.total_cmp(&b.0));
+    let camera_world_height = world_up.map(|u| pose.translation.dot(u));
+    let camera_height = match (lowest, world_up, camera_world_height) {
+        (lowest, Some(up), Some(camera)) => {
+            let seen = floor.floor(up);
+            if let Some((dist, weight)) = lowest {
+                floor.observe(up, camera - dist, weight);
+            }
+            match (lowest, seen) {
+                (Some((dist, _)), Some(f)) if camera - dist < f + FLOOR_HEIGHT_M => Some(dist),
+                (_, Some(f)) => Some(camera - f),
+                (lowest, None) => lowest.map(|(dist, _)| dist),
+            }
+        }
+        (lowest, ..) => lowest.map(|(dist, _)| dist),
+    };
 
     let mut planes: Vec<ReconstructedPlane> = Vec::new();
     for k in kept {
@@ -553,7 +577,7 @@ fn reconstruct_with_up(
             Some(up) if n.dot(up) > 25f64.to_radians().cos() => None, // above the camera: ceiling
             Some(up) if n.dot(-up) > 25f64.to_radians().cos() => {
                 let height = camera_height.map_or(0.0, |h| h - dist);
-                Some(if height < 0.15 {
+                Some(if height < FLOOR_HEIGHT_M {
                     PlaneClass::Floor
                 } else if height < 0.35 {
                     PlaneClass::Box
@@ -964,5 +988,71 @@ mod tests {
         .unwrap();
         let out = mask_nms(vec![plane(a, 0.9), plane(c, 0.7)], 0.3);
         assert_eq!(out.len(), 2);
+    }
+
+    /// A frame of a camera 1.5 m above the floor of a z-up world, looking level along +y, whose
+    /// lower image half (a 16 × 12 detector grid, rows 7–11) is one region on a horizontal
+    /// surface `height` m above the floor, matched exactly.
+    fn level_surface(id: u64, height: f64) -> (PosedFrame, Detections, MvsOutput) {
+        let k = blank_wall_intrinsics();
+        let pose = Pose {
+            rotation: glam::DMat3::from_cols(DVec3::X, DVec3::NEG_Z, DVec3::Y),
+            translation: DVec3::new(0.0, 0.0, 1.5),
+        };
+        let frame = PosedFrame::new(id, 0, image::RgbImage::new(64, 48), None, k, pose).unwrap();
+        let (gw, gh) = (16, 12);
+        let q = Vec3::new(0.0, 1.0 / (1.5 - height as f32), 0.0); // camera y points down
+        let det = Detections {
+            frame_id: id,
+            scale: 4,
+            labels: Raster::filled(gw, gh, 0),
+            instances: vec![PlaneInstance {
+                bbox: [0, 28, 64, 48],
+                score: 0.9,
+                mask: Raster::from_fn(gw, gh, |_, y| y >= 7),
+                soft: Raster::filled(gw, gh, 1.0),
+                class: None,
+            }],
+        };
+        let mvs = MvsOutput {
+            frame_id: id,
+            work_intrinsics: k.downscaled(4),
+            planes_work: Raster::filled(gw, gh, (-q).to_array()),
+            confidence_work: Raster::filled(gw, gh, 1.0),
+            matchability_work: Raster::filled(gw, gh, 0.4),
+            depth: Raster::filled(64, 48, 2.0),
+            timings: Default::default(),
+        };
+        (frame, det, mvs)
+    }
+
+    /// A table top filling the view is the frame's lowest surface; on its own it is taken for the
+    /// floor, after a stream has seen the floor it is a table.
+    #[test]
+    fn a_surface_above_the_floor_the_stream_has_seen_is_not_floor() {
+        let config = ReconstructConfig {
+            world_up: Some([0.0, 0.0, 1.0]),
+            ..Default::default()
+        };
+        let mut stream = Reconstructor::new(config);
+        for id in 0..3 {
+            let (frame, det, mvs) = level_surface(id, 0.0);
+            let rec = stream.reconstruct(&frame, &det, &mvs);
+            assert_eq!(rec.planes.len(), 1);
+            assert_eq!(rec.planes[0].class, PlaneClass::Floor);
+        }
+        let (frame, det, mvs) = level_surface(3, 0.75);
+        let alone = reconstruct(&frame, &det, &mvs, &config);
+        assert_eq!(alone.planes[0].class, PlaneClass::Floor);
+        let rec = stream.reconstruct(&frame, &det, &mvs);
+        assert_eq!(rec.planes[0].class, PlaneClass::Table);
+        // The floor itself is still floor, and so is a rug 5 cm above it.
+        for (id, height) in [(4, 0.0), (5, 0.05)] {
+            let (frame, det, mvs) = level_surface(id, height);
+            assert_eq!(
+                stream.reconstruct(&frame, &det, &mvs).planes[0].class,
+                PlaneClass::Floor
+            );
+        }
     }
 }

@@ -7,11 +7,13 @@
 //! `H = K_s (R − t pᵀ) K_t⁻¹` with `(R, t) = src_from_tgt`, and `D = −1 / (pᵀ K⁻¹ x̃)`.
 //! Pose composition is `f64` (long trajectories accumulate error); per-pixel work is `f32`.
 
+pub mod floor;
 pub mod gravity;
 mod intrinsics;
 pub mod plane;
 pub mod pose;
 
+pub use floor::FloorEstimator;
 pub use gravity::UpEstimator;
 pub use intrinsics::{Intrinsics, IntrinsicsError};
 pub use plane::{CamPlane, PlaneFit, WorldPlane, fit_plane};
