@@ -619,10 +619,7 @@ fn reconstruct_with_up(
             }),
         };
         let Some(class) = class else { continue };
-        let score = (0.3
-            + 0.4 * (1.0 - k.residual / config.planarity_gate)
-            + 0.3 * (area_frac / 0.03).min(1.0) as f32)
-            .clamp(0.05, 0.99);
+        let score = calibrated_score(area_frac);
         let plane = CamPlane { p: -k.q };
         planes.push(ReconstructedPlane {
             class,
@@ -647,6 +644,24 @@ fn reconstruct_with_up(
         rejected_nonplanar,
         world_up,
     }
+}
+
+/// Image-area fraction at which a reconstructed plane is as likely right as wrong, and how steeply
+/// the odds grow with area: `odds = (area / SCORE_HALF_AREA)^SCORE_AREA_EXPONENT`. Fitted by
+/// logistic regression (Newton) to 2 805 planes of four synthetic rooms (seeds 1, 3, 5, 7; 100
+/// frames each), "right" being mask IoU > 0.5 with a GT plane. Predicted / measured share right:
+/// area < 0.5 % 0.20 / 0.28, 1–2 % 0.38 / 0.38, 4–8 % 0.65 / 0.52, > 16 % 0.88 / 0.92. The planes'
+/// residual to their pooled plane predicted nothing consistent once below the planarity gate (the
+/// flattest regions were the least often right: textureless pieces carrying one plane), so it
+/// only gates.
+const SCORE_HALF_AREA: f64 = 0.026;
+const SCORE_AREA_EXPONENT: f64 = 0.79;
+
+/// The calibrated probability that a plane covering `area_frac` of the image is a right instance,
+/// in [0.05, 0.99].
+fn calibrated_score(area_frac: f64) -> f32 {
+    let odds = (area_frac.max(0.0) / SCORE_HALF_AREA).powf(SCORE_AREA_EXPONENT);
+    ((odds / (1.0 + odds)) as f32).clamp(0.05, 0.99)
 }
 
 /// Relative inverse-depth residuals of a region's pixels, the reliable ones (matched by texture of
@@ -1054,5 +1069,18 @@ mod tests {
                 PlaneClass::Floor
             );
         }
+    }
+
+    #[test]
+    fn the_score_is_the_fitted_probability_of_a_right_plane_by_its_area() {
+        // At the half-area the odds are even; ten times larger, odds 10^0.79 = 6.166.
+        assert!((calibrated_score(0.026) - 0.5).abs() < 1e-6);
+        let odds = 10f64.powf(0.79);
+        assert!((f64::from(calibrated_score(0.26)) - odds / (1.0 + odds)).abs() < 1e-6);
+        assert!((calibrated_score(0.26) - 0.8605).abs() < 1e-3);
+        // The whole image: odds (1 / 0.026)^0.79 = 17.87 → 0.947; tiny and empty masks clamp.
+        assert!((calibrated_score(1.0) - 0.947).abs() < 1e-3);
+        assert_eq!(calibrated_score(1e-6), 0.05);
+        assert_eq!(calibrated_score(0.0), 0.05);
     }
 }
