@@ -80,10 +80,10 @@ const MAX_MERGE_PASSES: usize = 16;
 /// Pooling weight of an unreliable pixel relative to a reliable one (not 0, so that a region
 /// without any reliable pixel still pools its own planes).
 pub const UNRELIABLE_WEIGHT: f64 = 0.02;
-/// A horizontal surface less than this above the floor is floor, metres.
-const FLOOR_HEIGHT_M: f64 = 0.15;
 /// Fewest reliable pixels for a residual median over them alone.
 pub const MIN_RELIABLE: usize = 12;
+/// A horizontal surface less than this above the floor is floor, metres.
+const FLOOR_HEIGHT_M: f64 = 0.15;
 
 impl Default for ReconstructConfig {
     fn default() -> Self {
@@ -552,20 +552,22 @@ fn reconstruct_with_up(
         .filter(|k| k.area as f64 > 0.03 * n_grid as f64)
         .filter_map(|k| Some((horizontal_below(k.q)?, k.area as f64 / n_grid as f64)))
         .max_by(|a, b| a.0.total_cmp(&b.0));
-    let camera_world_height = world_up.map(|u| pose.translation.dot(u));
-    let camera_height = match (lowest, world_up, camera_world_height) {
-        (lowest, Some(up), Some(camera)) => {
+    let own_height = lowest.map(|(dist, _)| dist);
+    let camera_height = match world_up {
+        Some(up) => {
+            let camera = pose.translation.dot(up);
             let seen = floor.floor(up);
             if let Some((dist, weight)) = lowest {
                 floor.observe(up, camera - dist, weight);
             }
-            match (lowest, seen) {
-                (Some((dist, _)), Some(f)) if camera - dist < f + FLOOR_HEIGHT_M => Some(dist),
-                (_, Some(f)) => Some(camera - f),
-                (lowest, None) => lowest.map(|(dist, _)| dist),
+            match seen {
+                Some(f) if own_height.is_none_or(|d| camera - d >= f + FLOOR_HEIGHT_M) => {
+                    Some(camera - f)
+                }
+                _ => own_height,
             }
         }
-        (lowest, ..) => lowest.map(|(dist, _)| dist),
+        None => own_height,
     };
 
     let mut planes: Vec<ReconstructedPlane> = Vec::new();

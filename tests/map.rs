@@ -7,8 +7,9 @@ use planemvs::synth::{SynthConfig, SynthSequence};
 /// mean-filled MVS volume: precision 0.75 with 4 planes, recall 5/18, normal 0.67°, offset 3.1 cm,
 /// F-score 0.58; 2026-12-16, with the per-observation normal standard error and the parallax
 /// confirmation: precision 1.0 with 4 planes, recall 7/18, normal 0.61°, offset 2.2 cm, F-score
-/// 0.67), with margin for run-to-run float differences: the map is sparse, but what it holds is
-/// right.
+/// 0.67; 2026-12-17, with the area-calibrated plane score: precision 1.0 with 4 planes, recall
+/// 7/18, normal 0.67°, offset 2.5 cm, F-score 0.66), with margin for run-to-run float
+/// differences: the map is sparse, but what it holds is right.
 #[test]
 fn a_300_frame_room_fuses_into_accurate_planes() {
     let seq = SynthSequence::new(SynthConfig::new(5, 300));

@@ -6,7 +6,7 @@
 //! each frame's lowest surface in 5 cm bins weighted by their image area, and takes the floor to
 //! be the lowest bin that holds at least half the weight of the heaviest: a seat is seen above a
 //! floor that other frames saw lower, and the frames' wrong low planes (a far floor whose MVS depth
-//! ran long, 0.1–0.7 m below the floor and at 15–18 % of the view on a synthetic room) scatter over
+//! ran long, 0.1–0.7 m below the floor and at up to 19 % of the view on the seed-7 room) scatter over
 //! many heights, each weighing far less than the floor.
 
 use glam::DVec3;
