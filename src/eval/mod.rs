@@ -7,6 +7,7 @@
 //! (`u16`, 0 = no plane), GT depth (0 = invalid), predicted binary masks with scores and classes,
 //! and the predicted depth the masks are scored with.
 
+pub mod clean;
 mod depth;
 pub mod dump;
 pub mod map;

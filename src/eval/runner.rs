@@ -215,6 +215,14 @@ pub fn evaluate(
         .world_planes()
         .map(|p| p.iter().map(|g| (g.id, g.class)).collect())
         .unwrap_or_default();
+    let world_plane_of: HashMap<u16, crate::geometry::WorldPlane> = source
+        .world_planes()
+        .map(|p| {
+            p.iter()
+                .filter_map(|g| Some((g.id, g.world_plane()?)))
+                .collect()
+        })
+        .unwrap_or_default();
     let mut timing_sum = MvsTimings::default();
     let with_planes = options.stage != Stage::Mvs;
     let with_map = options.stage == Stage::Map;
@@ -263,6 +271,12 @@ pub fn evaluate(
                             if with_map && let Some(m) = map_gt.as_mut() {
                                 m.observe_frame(&target, &gt.instances, gt_depth);
                             }
+                            let labels = super::clean::clean_gt_labels(
+                                &target,
+                                &gt.instances,
+                                gt_depth,
+                                &world_plane_of,
+                            );
                             let (w, h) = target.size();
                             let masks: Vec<Vec<bool>> = rec
                                 .planes
@@ -282,7 +296,7 @@ pub fn evaluate(
                                 })
                                 .collect();
                             let egt = super::EvalGroundTruth {
-                                labels: gt.instances.as_slice(),
+                                labels: labels.as_slice(),
                                 classes: &class_of,
                                 depth: gt_depth.as_slice(),
                             };
@@ -292,7 +306,7 @@ pub fn evaluate(
                                     &target,
                                     &det,
                                     &rec,
-                                    gt.instances.as_slice(),
+                                    labels.as_slice(),
                                 )
                             {
                                 eprintln!("frame {}: could not write dump: {e}", target.id);
