@@ -15,6 +15,8 @@
 //! non-planar. Stitching: where instance masks overlap the nearest positive plane depth wins;
 //! pixels outside every mask keep the pixel-planar depth.
 
+mod contact;
+
 use crate::classes::PlaneClass;
 use crate::detect::{Detections, PlaneInstance};
 use crate::frame::PosedFrame;
@@ -553,10 +555,13 @@ fn reconstruct_with_up(
         .filter_map(|k| Some((horizontal_below(k.q)?, k.area as f64 / n_grid as f64)))
         .max_by(|a, b| a.0.total_cmp(&b.0));
     let own_height = lowest.map(|(dist, _)| dist);
+    // The camera's height above the floor the stream has seen (before this frame).
+    let mut stream_height = None;
     let camera_height = match world_up {
         Some(up) => {
             let camera = pose.translation.dot(up);
             let seen = floor.floor(up);
+            stream_height = seen.map(|f| camera - f).filter(|h| *h > 0.0);
             if let Some((dist, weight)) = lowest {
                 floor.observe(up, camera - dist, weight);
             }
@@ -569,6 +574,32 @@ fn reconstruct_with_up(
         }
         None => own_height,
     };
+
+    // Upright planes standing on the floor take its plane where they meet it (`contact`), the
+    // floor being the stream's: fused over many frames, where a frame's own can be 10 % off.
+    if let (Some(up), Some(cam_h), Some(stream_h)) = (up_cam, camera_height, stream_height) {
+        let mut floor_mask = Raster::filled(gw, gh, false);
+        for k in &kept {
+            if horizontal_below(k.q).is_some_and(|d| cam_h - d < FLOOR_HEIGHT_M) {
+                for (f, m) in floor_mask.as_mut_slice().iter_mut().zip(k.mask.as_slice()) {
+                    *f |= *m;
+                }
+            }
+        }
+        let floor_q = -up / stream_h;
+        for k in &mut kept {
+            let upright =
+                k.q.try_normalize()
+                    .is_some_and(|n| n.dot(up).abs() < contact::UPRIGHT_DEG.to_radians().sin());
+            if upright {
+                let contacts =
+                    contact::floor_contacts(&k.mask, k.bbox, &floor_mask, &k_grid, floor_q);
+                if let Some(q) = contact::refit_on_floor(k.q, up, &contacts) {
+                    k.q = q;
+                }
+            }
+        }
+    }
 
     let mut planes: Vec<ReconstructedPlane> = Vec::new();
     for k in kept {

@@ -1,0 +1,215 @@
+//! Upright planes that stand on the floor, refitted from where they meet it.
+//!
+//! A blank wall gives plane MVS little to match, and its pooled plane is often several percent
+//! off in distance and some degrees off in azimuth; the floor, textured and seen at every depth,
+//! is the best-fitted plane in the frame, and its height is fused over the stream
+//! ([`crate::geometry::FloorEstimator`]). Where an upright plane's mask adjoins the floor's in the
+//! image, the ray between the two pixels meets the floor on the plane's bottom edge, so these
+//! contact points fix the plane: its distance (the median along its normal) and, where they spread
+//! along the plane, its azimuth (a total-least-squares line in the horizontal plane). An occlusion
+//! edge (the floor seen below a table's front edge lies far behind it) would move the plane far,
+//! so larger changes than [`MAX_CHANGE`] are not taken.
+
+use crate::geometry::Intrinsics;
+use crate::raster::Raster;
+use glam::DVec3;
+
+/// Planes within this of upright are refitted, degrees.
+pub const UPRIGHT_DEG: f64 = 5.0;
+/// Fewest contact points for a refit.
+const MIN_POINTS: usize = 6;
+/// Largest relative change of the plane's distance.
+const MAX_CHANGE: f64 = 0.2;
+/// Contact points farther than this (relative) from the median distance are outliers of the
+/// azimuth fit.
+const INLIER_BAND: f64 = 0.05;
+/// The azimuth is refitted only where the inlier points spread this far along the plane
+/// (standard deviation), metres …
+const MIN_SPREAD_M: f64 = 0.3;
+/// … and turned by at most this, degrees.
+const MAX_TURN_DEG: f64 = 10.0;
+
+/// The camera-frame points where the plane with `mask` (on a grid with intrinsics `k_grid`, box
+/// `bbox` = `[x0, y0, x1, y1)`) meets the floor: for each mask pixel with a 4-neighbour in the
+/// floor (`floor` marks floor pixels), the ray through the midpoint of the two pixels intersected
+/// with the floor plane `floor_q` (`qᵀX = 1`).
+pub fn floor_contacts(
+    mask: &Raster<bool>,
+    bbox: [u32; 4],
+    floor: &Raster<bool>,
+    k_grid: &Intrinsics,
+    floor_q: DVec3,
+) -> Vec<DVec3> {
+    let (w, h) = mask.size();
+    let [x0, y0, x1, y1] = bbox;
+    let mut out = Vec::new();
+    for y in y0..y1.min(h) {
+        for x in x0..x1.min(w) {
+            if !*mask.get(x, y) {
+                continue;
+            }
+            for (dx, dy) in [(1i32, 0i32), (-1, 0), (0, 1), (0, -1)] {
+                let (xx, yy) = (x as i32 + dx, y as i32 + dy);
+                if xx < 0 || yy < 0 || xx >= w as i32 || yy >= h as i32 {
+                    continue;
+                }
+                if !*floor.get(xx as u32, yy as u32) || *mask.get(xx as u32, yy as u32) {
+                    continue;
+                }
+                let r = k_grid.ray(
+                    f64::from(x) + 0.5 * f64::from(dx),
+                    f64::from(y) + 0.5 * f64::from(dy),
+                );
+                let s = floor_q.dot(r);
+                if s > 0.0 {
+                    out.push(r / s);
+                }
+            }
+        }
+    }
+    out
+}
+
+/// The upright plane `q` (camera frame, `qᵀX = 1`; `up` the camera-frame world up) refitted to its
+/// floor `contacts`; `None` where there are too few, or the refit would move it more than
+/// [`MAX_CHANGE`] (an occlusion edge, not a contact).
+pub fn refit_on_floor(q: DVec3, up: DVec3, contacts: &[DVec3]) -> Option<DVec3> {
+    let n = q.try_normalize()?;
+    let dist = 1.0 / q.length();
+    if contacts.len() < MIN_POINTS {
+        return None;
+    }
+    let mut along: Vec<f64> = contacts.iter().map(|x| n.dot(*x)).collect();
+    let mid = along.len() / 2;
+    let median = *along.select_nth_unstable_by(mid, f64::total_cmp).1;
+    let near = |d: f64| d > 0.0 && (d / dist - 1.0).abs() < MAX_CHANGE;
+    if !near(median) {
+        return None;
+    }
+    // Azimuth: coordinates (a along n, b along the plane) of the inliers; their line's normal is
+    // n turned by −θ, θ the angle of the major axis from the b axis.
+    let e2 = up.cross(n).try_normalize()?;
+    let inliers: Vec<(f64, f64)> = contacts
+        .iter()
+        .map(|x| (n.dot(*x), e2.dot(*x)))
+        .filter(|(a, _)| (a - median).abs() < INLIER_BAND * median)
+        .collect();
+    if inliers.len() >= MIN_POINTS {
+        let m = inliers.len() as f64;
+        let (ma, mb) = inliers
+            .iter()
+            .fold((0.0, 0.0), |(sa, sb), (a, b)| (sa + a / m, sb + b / m));
+        let (mut saa, mut sbb, mut sab) = (0.0, 0.0, 0.0);
+        for (a, b) in &inliers {
+            saa += (a - ma) * (a - ma) / m;
+            sbb += (b - mb) * (b - mb) / m;
+            sab += (a - ma) * (b - mb) / m;
+        }
+        let theta = 0.5 * (2.0 * sab).atan2(sbb - saa);
+        if sbb.sqrt() > MIN_SPREAD_M && theta.abs() < MAX_TURN_DEG.to_radians() {
+            let n2 = (n * theta.cos() - e2 * theta.sin()).try_normalize()?;
+            let d2 = n2.dot(n * ma + e2 * mb);
+            if near(d2) {
+                return Some(n2 / d2);
+            }
+        }
+    }
+    Some(n / median)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Camera 1.5 m above a floor (camera frame: x right, y down, z forward; up = −y), a wall with
+    /// normal turned 5° from the optical axis at 4 m: `q = n / 4`.
+    fn wall(turn_deg: f64, dist: f64) -> DVec3 {
+        let t = turn_deg.to_radians();
+        DVec3::new(t.sin(), 0.0, t.cos()) / dist
+    }
+
+    /// Points on the floor line y = 1.5 where the plane q meets it.
+    fn contacts_of(q: DVec3) -> Vec<DVec3> {
+        let n = q.normalize_or_zero();
+        let d = 1.0 / q.length();
+        let along = DVec3::new(n.z, 0.0, -n.x);
+        (0..20)
+            .map(|i| n * d + along * (-1.0 + 0.1 * f64::from(i)) + DVec3::new(0.0, 1.5, 0.0))
+            .collect()
+    }
+
+    #[test]
+    fn a_wall_off_in_distance_and_azimuth_takes_the_plane_of_its_floor_line() {
+        let up = DVec3::new(0.0, -1.0, 0.0);
+        let truth = wall(5.0, 4.0);
+        // The pooled plane: 0.3 m too near and 4° off.
+        let pooled = wall(1.0, 3.7);
+        let refit = refit_on_floor(pooled, up, &contacts_of(truth)).unwrap();
+        let angle = refit
+            .normalize_or_zero()
+            .dot(truth.normalize_or_zero())
+            .clamp(-1.0, 1.0)
+            .acos()
+            .to_degrees();
+        assert!(angle < 0.01, "{angle}°");
+        assert!((1.0 / refit.length() - 4.0).abs() < 1e-6);
+    }
+
+    #[test]
+    fn contacts_along_a_short_stretch_fix_only_the_distance() {
+        let up = DVec3::new(0.0, -1.0, 0.0);
+        // Two points 10 cm apart, each three times: no azimuth to fit, the distance moves to 4 m.
+        let pts: Vec<DVec3> = [-0.05, 0.05, -0.05, 0.05, -0.05, 0.05]
+            .iter()
+            .map(|x| DVec3::new(*x, 1.5, 4.0))
+            .collect();
+        let refit = refit_on_floor(wall(3.0, 3.8), up, &pts).unwrap();
+        assert!(
+            (refit
+                .normalize_or_zero()
+                .dot(wall(3.0, 1.0).normalize_or_zero())
+                - 1.0)
+                .abs()
+                < 1e-12
+        );
+        // The median of the distances along the pooled normal (3° off: 4·cos 3° ± 0.05·sin 3°).
+        let d = 1.0 / refit.length();
+        assert!((d - 4.0 * 3f64.to_radians().cos()).abs() < 0.003, "{d}");
+    }
+
+    #[test]
+    fn an_occlusion_edge_far_behind_the_plane_is_not_a_contact() {
+        let up = DVec3::new(0.0, -1.0, 0.0);
+        // A table front at 2 m whose "contacts" are floor seen 3.8 m away below its edge.
+        let refit = refit_on_floor(wall(0.0, 2.0), up, &contacts_of(wall(0.0, 3.8)));
+        assert_eq!(refit, None);
+        // And too few points: nothing.
+        assert_eq!(
+            refit_on_floor(wall(0.0, 2.0), up, &contacts_of(wall(0.0, 2.1))[..3]),
+            None
+        );
+    }
+
+    #[test]
+    fn contacts_are_where_the_rays_between_plane_and_floor_pixels_meet_the_floor() {
+        let k = Intrinsics::new(100.0, 100.0, 4.5, 4.5, 10, 10).unwrap();
+        let (mut mask, mut floor) = (Raster::filled(10, 10, false), Raster::filled(10, 10, false));
+        for y in 0..10 {
+            for x in 0..10 {
+                *mask.get_mut(x, y) = y < 6;
+                *floor.get_mut(x, y) = y >= 6;
+            }
+        }
+        // Floor 1.5 m below the camera: qᵀX = 1 with q = (0, 1/1.5, 0).
+        let floor_q = DVec3::new(0.0, 1.0 / 1.5, 0.0);
+        let pts = floor_contacts(&mask, [0, 0, 10, 10], &floor, &k, floor_q);
+        assert_eq!(pts.len(), 10);
+        for p in &pts {
+            // The boundary ray at row 5.5 is 1 pixel below the centre row 4.5: depth 1.5·100/1.
+            assert!(
+                (p.y - 1.5).abs() < 1e-9 && (p.z - 150.0).abs() < 1e-6,
+                "{p}"
+            );
+        }
+    }
+}
