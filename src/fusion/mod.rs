@@ -33,8 +33,8 @@ pub use extent::{Extent, PlaneBasis, Polygon2, Shape};
 pub use observation::{ObserveConfig, PlaneObservation, observe};
 
 use crate::classes::{NUM_CLASSES, PlaneClass};
-use crate::geometry::WorldPlane;
 use crate::geometry::plane::symmetric_eigen3;
+use crate::geometry::{WorldPlane, manhattan};
 use extent::FxMap;
 use glam::{DVec2, DVec3};
 use serde::{Deserialize, Serialize};
@@ -132,12 +132,6 @@ pub struct FusionConfig {
 const MANHATTAN_EVERY_FRAMES: u64 = 16;
 /// The Manhattan frame is estimated from at most this many planes, the heaviest.
 const MANHATTAN_MAX_PLANES: usize = 64;
-/// Smallest agreement (resultant length over total weight of the azimuth votes, 0–1) for a
-/// Manhattan frame to be used.
-const MANHATTAN_MIN_AGREEMENT: f64 = 0.5;
-/// Planes whose azimuth lies this far from the Manhattan frame's first estimate are left out of its
-/// refinement, degrees.
-const MANHATTAN_INLIER_DEG: f64 = 8.0;
 
 impl Default for FusionConfig {
     fn default() -> Self {
@@ -300,7 +294,7 @@ impl Moments {
         {
             n = m;
             if let Some((axis, snap)) = manhattan
-                && let Some(m) = manhattan_normal(n, up, axis, snap)
+                && let Some(m) = manhattan::nearest_axis(n, up, axis, snap)
             {
                 n = m;
             }
@@ -358,49 +352,6 @@ fn snapped_normal(c: &[[f64; 3]; 3], n: DVec3, up: DVec3, snap: f64) -> Option<D
         (quadratic_form(c, a + b) - quadratic_form(c, a - b)) / 4.0,
     );
     let theta = 0.5 * (2.0 * cab).atan2(caa - cbb) + std::f64::consts::FRAC_PI_2;
-    Some(a * theta.cos() + b * theta.sin())
-}
-
-/// The Manhattan axis nearest to the upright normal `n` (one of ±`axis`, ±`up × axis`) when it
-/// lies within `snap` radians of it; `None` for other planes (and for normals not upright).
-fn manhattan_normal(n: DVec3, up: DVec3, axis: DVec3, snap: f64) -> Option<DVec3> {
-    if n.dot(up).abs() > 1e-6 {
-        return None;
-    }
-    let side = up.cross(axis);
-    [axis, -axis, side, -side]
-        .into_iter()
-        .max_by(|a, b| n.dot(*a).total_cmp(&n.dot(*b)))
-        .filter(|a| n.dot(*a) > snap.cos())
-}
-
-/// The dominant wall direction of upright planes `(normal, weight)` around `up`: the weighted
-/// circular mean of their azimuths taken modulo 90° (angles ×4), refined over the planes within
-/// [`MANHATTAN_INLIER_DEG`] of it (wrong planes at odd angles would otherwise pull it by degrees);
-/// `None` without upright planes or where they disagree (agreement below
-/// [`MANHATTAN_MIN_AGREEMENT`]).
-fn manhattan_axis(up: DVec3, planes: impl Iterator<Item = (DVec3, f64)>) -> Option<DVec3> {
-    let (a, b) = up.any_orthonormal_pair();
-    // Each upright plane's azimuth ×4 as a unit vector, and its weight.
-    let votes: Vec<(DVec2, f64)> = planes
-        .filter(|(n, w)| n.dot(up).abs() <= 1e-6 && *w > 0.0)
-        .map(|(n, w)| {
-            let theta = 4.0 * n.dot(b).atan2(n.dot(a));
-            (DVec2::new(theta.cos(), theta.sin()), w)
-        })
-        .collect();
-    let total: f64 = votes.iter().map(|(_, w)| w).sum();
-    let mut mean = votes.iter().map(|(v, w)| *v * *w).sum::<DVec2>();
-    if total <= 0.0 || total.is_nan() || mean.length() < MANHATTAN_MIN_AGREEMENT * total {
-        return None;
-    }
-    let inlier_cos = (4.0 * MANHATTAN_INLIER_DEG.to_radians()).cos();
-    for _ in 0..3 {
-        let dir = mean.try_normalize()?;
-        let inliers = votes.iter().filter(|(v, _)| v.dot(dir) > inlier_cos);
-        mean = inliers.map(|(v, w)| *v * *w).sum::<DVec2>();
-    }
-    let theta = mean.y.atan2(mean.x) / 4.0;
     Some(a * theta.cos() + b * theta.sin())
 }
 
@@ -1170,7 +1121,7 @@ impl PlaneMap {
             heaviest.truncate(MANHATTAN_MAX_PLANES);
         }
         let gravity = self.config.gravity_snap_deg.to_radians();
-        manhattan_axis(
+        manhattan::dominant_axis(
             up,
             heaviest.iter().filter_map(|p| {
                 let (fit, _) = p.moments.fit(p.plane.normal, Some((up, gravity)), None)?;
@@ -1477,66 +1428,6 @@ mod tests {
         );
         // Slanted with the up known: 6 sightings and 0.6 m.
         assert_eq!(confirmed_at(40.0, Some(DVec3::Z)), Some(5));
-    }
-
-    fn azimuth(deg: f64) -> DVec3 {
-        let a = deg.to_radians();
-        DVec3::new(a.cos(), a.sin(), 0.0)
-    }
-
-    #[test]
-    fn the_manhattan_axis_is_the_weighted_mean_azimuth_modulo_90_degrees() {
-        // Walls at 3°, 93° and 183° (+2° and −2° noise on two more) and a wrong plane at 25°, which
-        // the refinement leaves out: one frame at 3°.
-        let walls = [
-            (3.0, 1.0),
-            (93.0, 1.0),
-            (183.0, 2.0),
-            (5.0, 0.5),
-            (271.0, 0.5),
-            (25.0, 1.0),
-        ];
-        let axis = manhattan_axis(DVec3::Z, walls.iter().map(|&(d, w)| (azimuth(d), w))).unwrap();
-        let off = [0.0, 90.0, 180.0, 270.0]
-            .map(|k| {
-                azimuth(3.0 + k)
-                    .dot(axis)
-                    .clamp(-1.0, 1.0)
-                    .acos()
-                    .to_degrees()
-            })
-            .into_iter()
-            .fold(f64::INFINITY, f64::min);
-        assert!(off < 1e-5, "{axis} is {off}° from the 3° frame"); // acos near 1: ~1e-6° of rounding
-        assert!(axis.z.abs() < 1e-12);
-        // Walls 45° apart in equal weight disagree completely; level planes do not vote.
-        assert_eq!(
-            manhattan_axis(
-                DVec3::Z,
-                [(azimuth(0.0), 1.0), (azimuth(45.0), 1.0)].into_iter()
-            ),
-            None
-        );
-        assert_eq!(
-            manhattan_axis(DVec3::Z, [(DVec3::Z, 1.0)].into_iter()),
-            None
-        );
-    }
-
-    #[test]
-    fn an_upright_normal_near_a_manhattan_axis_is_held_to_it() {
-        let snap = 12f64.to_radians();
-        let axis = azimuth(30.0);
-        // 10° off the side axis (120°): held to it; 20° off everything: left alone.
-        let got = manhattan_normal(azimuth(130.0), DVec3::Z, axis, snap).unwrap();
-        assert!(got.dot(azimuth(120.0)) > 1.0 - 1e-12, "{got}");
-        assert_eq!(manhattan_normal(azimuth(50.0), DVec3::Z, axis, snap), None);
-        // The opposite-facing wall keeps its side: −axis.
-        let got = manhattan_normal(azimuth(205.0), DVec3::Z, axis, snap).unwrap();
-        assert!(got.dot(-axis) > 1.0 - 1e-12, "{got}");
-        // Not upright: none.
-        let tilted = (azimuth(30.0) + DVec3::Z * 0.1).normalize_or_zero();
-        assert_eq!(manhattan_normal(tilted, DVec3::Z, axis, snap), None);
     }
 
     #[test]

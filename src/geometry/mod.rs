@@ -10,12 +10,14 @@
 pub mod floor;
 pub mod gravity;
 mod intrinsics;
+pub mod manhattan;
 pub mod plane;
 pub mod pose;
 
 pub use floor::FloorEstimator;
 pub use gravity::UpEstimator;
 pub use intrinsics::{Intrinsics, IntrinsicsError};
+pub use manhattan::ManhattanEstimator;
 pub use plane::{CamPlane, PlaneFit, WorldPlane, fit_plane};
 pub use pose::{Pose, PoseError};
 

@@ -23,6 +23,10 @@ const MAX_CHANGE: f64 = 0.2;
 /// Contact points farther than this (relative) from the median distance are outliers of the
 /// azimuth fit.
 const INLIER_BAND: f64 = 0.05;
+/// At least this fraction of the contact points must be inliers: a region spanning two faces of a
+/// box (one colour) meets the floor along two lines, and their median lies on neither (on the
+/// seed-7 room, box faces within 0.2 m of GT depth went from 128 to 111 of 136 without this).
+const MIN_INLIER_FRACTION: f64 = 0.5;
 /// The azimuth is refitted only where the inlier points spread this far along the plane
 /// (standard deviation), metres …
 const MIN_SPREAD_M: f64 = 0.3;
@@ -70,10 +74,24 @@ pub fn floor_contacts(
     out
 }
 
+/// A plane refitted to its floor contact.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FloorRefit {
+    /// The plane (`qᵀX = 1`, camera frame).
+    pub q: DVec3,
+    /// Whether its azimuth came from the contact line (else only its distance).
+    pub azimuth: bool,
+}
+
 /// The upright plane `q` (camera frame, `qᵀX = 1`; `up` the camera-frame world up) refitted to its
-/// floor `contacts`; `None` where there are too few, or the refit would move it more than
-/// [`MAX_CHANGE`] (an occlusion edge, not a contact).
-pub fn refit_on_floor(q: DVec3, up: DVec3, contacts: &[DVec3]) -> Option<DVec3> {
+/// floor `contacts`, its azimuth too where `fit_azimuth`; `None` where there are too few, or the
+/// refit would move it more than [`MAX_CHANGE`] (an occlusion edge, not a contact).
+pub fn refit_on_floor(
+    q: DVec3,
+    up: DVec3,
+    contacts: &[DVec3],
+    fit_azimuth: bool,
+) -> Option<FloorRefit> {
     let n = q.try_normalize()?;
     let dist = 1.0 / q.length();
     if contacts.len() < MIN_POINTS {
@@ -94,7 +112,10 @@ pub fn refit_on_floor(q: DVec3, up: DVec3, contacts: &[DVec3]) -> Option<DVec3> 
         .map(|x| (n.dot(*x), e2.dot(*x)))
         .filter(|(a, _)| (a - median).abs() < INLIER_BAND * median)
         .collect();
-    if inliers.len() >= MIN_POINTS {
+    if (inliers.len() as f64) < MIN_INLIER_FRACTION * contacts.len() as f64 {
+        return None;
+    }
+    if fit_azimuth && inliers.len() >= MIN_POINTS {
         let m = inliers.len() as f64;
         let (ma, mb) = inliers
             .iter()
@@ -110,11 +131,17 @@ pub fn refit_on_floor(q: DVec3, up: DVec3, contacts: &[DVec3]) -> Option<DVec3> 
             let n2 = (n * theta.cos() - e2 * theta.sin()).try_normalize()?;
             let d2 = n2.dot(n * ma + e2 * mb);
             if near(d2) {
-                return Some(n2 / d2);
+                return Some(FloorRefit {
+                    q: n2 / d2,
+                    azimuth: true,
+                });
             }
         }
     }
-    Some(n / median)
+    Some(FloorRefit {
+        q: n / median,
+        azimuth: false,
+    })
 }
 
 #[cfg(test)]
@@ -144,7 +171,9 @@ mod tests {
         let truth = wall(5.0, 4.0);
         // The pooled plane: 0.3 m too near and 4° off.
         let pooled = wall(1.0, 3.7);
-        let refit = refit_on_floor(pooled, up, &contacts_of(truth)).unwrap();
+        let refit = refit_on_floor(pooled, up, &contacts_of(truth), true).unwrap();
+        assert!(refit.azimuth);
+        let refit = refit.q;
         let angle = refit
             .normalize_or_zero()
             .dot(truth.normalize_or_zero())
@@ -163,7 +192,9 @@ mod tests {
             .iter()
             .map(|x| DVec3::new(*x, 1.5, 4.0))
             .collect();
-        let refit = refit_on_floor(wall(3.0, 3.8), up, &pts).unwrap();
+        let refit = refit_on_floor(wall(3.0, 3.8), up, &pts, true).unwrap();
+        assert!(!refit.azimuth);
+        let refit = refit.q;
         assert!(
             (refit
                 .normalize_or_zero()
@@ -181,13 +212,28 @@ mod tests {
     fn an_occlusion_edge_far_behind_the_plane_is_not_a_contact() {
         let up = DVec3::new(0.0, -1.0, 0.0);
         // A table front at 2 m whose "contacts" are floor seen 3.8 m away below its edge.
-        let refit = refit_on_floor(wall(0.0, 2.0), up, &contacts_of(wall(0.0, 3.8)));
+        let refit = refit_on_floor(wall(0.0, 2.0), up, &contacts_of(wall(0.0, 3.8)), true);
         assert_eq!(refit, None);
         // And too few points: nothing.
         assert_eq!(
-            refit_on_floor(wall(0.0, 2.0), up, &contacts_of(wall(0.0, 2.1))[..3]),
+            refit_on_floor(wall(0.0, 2.0), up, &contacts_of(wall(0.0, 2.1))[..3], true),
             None
         );
+    }
+
+    #[test]
+    fn a_region_meeting_the_floor_along_two_lines_is_left_alone() {
+        let up = DVec3::new(0.0, -1.0, 0.0);
+        // Two box faces at right angles, 40 cm along each: half the points on either line.
+        let mut pts = contacts_of(wall(45.0, 2.0));
+        pts.truncate(8);
+        pts.extend(contacts_of(wall(-45.0, 2.0)).into_iter().take(8));
+        assert_eq!(refit_on_floor(wall(0.0, 1.6), up, &pts, true), None);
+        // A held normal keeps its direction: only the distance moves.
+        let refit =
+            refit_on_floor(wall(2.0, 3.8), up, &contacts_of(wall(5.0, 4.0)), false).unwrap();
+        assert!(!refit.azimuth);
+        assert!(refit.q.normalize_or_zero().dot(wall(2.0, 1.0)) > 1.0 - 1e-12);
     }
 
     #[test]

@@ -20,7 +20,9 @@ mod contact;
 use crate::classes::PlaneClass;
 use crate::detect::{Detections, PlaneInstance};
 use crate::frame::PosedFrame;
-use crate::geometry::{CamPlane, FloorEstimator, UpEstimator, WorldPlane};
+use crate::geometry::{
+    CamPlane, FloorEstimator, ManhattanEstimator, UpEstimator, WorldPlane, manhattan,
+};
 use crate::mvs::MvsOutput;
 use crate::raster::{DepthMap, Raster};
 use glam::{DVec3, Vec3};
@@ -60,6 +62,12 @@ pub struct ReconstructConfig {
     /// small regions are noisy), unless the pixels fit the snapped plane clearly worse. 0 turns
     /// it off. By default 20.
     pub gravity_snap_deg: f32,
+    /// Upright planes within this many degrees of the wall directions the stream has seen (the
+    /// Manhattan frame: [`ManhattanEstimator`], fed with the frames' large upright planes) are
+    /// held to them, unless the pixels fit clearly worse: the azimuth of a blank or oblique wall is
+    /// what one frame's plane MVS gets most wrong. Needs the world up and `gravity_snap_deg` > 0;
+    /// 0 turns it off. By default 15.
+    pub manhattan_snap_deg: f32,
     /// Pixels whose own MVS cost curve dips less than this below its mean
     /// ([`MvsOutput::matchability_work`]: textureless, their plane was carried in from neighbours)
     /// weigh [`UNRELIABLE_WEIGHT`] in pooling and are left out of the residual medians while at
@@ -86,6 +94,9 @@ pub const UNRELIABLE_WEIGHT: f64 = 0.02;
 pub const MIN_RELIABLE: usize = 12;
 /// A horizontal surface less than this above the floor is floor, metres.
 const FLOOR_HEIGHT_M: f64 = 0.15;
+/// Upright planes covering at least this fraction of the image vote for the stream's wall
+/// directions.
+const MANHATTAN_VOTE_AREA: f64 = 0.03;
 
 impl Default for ReconstructConfig {
     fn default() -> Self {
@@ -98,6 +109,7 @@ impl Default for ReconstructConfig {
             min_area: 0.004,
             mask_nms: 0.3,
             gravity_snap_deg: 20.0,
+            manhattan_snap_deg: 15.0,
             min_matchability: 0.2,
             min_reliable_fraction: 0.03,
         }
@@ -194,13 +206,14 @@ impl Candidate {
         } else {
             return q;
         };
-        // q = λ·target minimising Σ σ (qᵀr − s)²: λ = targetᵀ atb / targetᵀ ata target.
-        let lambda = target.dot(self.atb) / target.dot(self.ata * target);
-        if lambda.is_finite() && lambda > 0.0 {
-            target * lambda
-        } else {
-            q
-        }
+        self.q_along(target).unwrap_or(q)
+    }
+
+    /// The pooled plane with its normal held to the unit `normal`: q = λ·normal minimising
+    /// Σ σ (qᵀr − s)², λ = normalᵀ atb / normalᵀ ata normal; `None` where that is not in front.
+    fn q_along(&self, normal: DVec3) -> Option<DVec3> {
+        let lambda = normal.dot(self.atb) / normal.dot(self.ata * normal);
+        (lambda.is_finite() && lambda > 0.0).then(|| normal * lambda)
     }
 
     fn absorb(&mut self, other: Candidate) {
@@ -230,6 +243,7 @@ pub struct Reconstructor {
     config: ReconstructConfig,
     up: UpEstimator,
     floor: FloorEstimator,
+    manhattan: ManhattanEstimator,
 }
 
 impl Reconstructor {
@@ -239,6 +253,7 @@ impl Reconstructor {
             config,
             up: UpEstimator::new(),
             floor: FloorEstimator::new(),
+            manhattan: ManhattanEstimator::new(),
         }
     }
 
@@ -258,7 +273,11 @@ impl Reconstructor {
             self.up.observe(&frame.world_from_cam);
         }
         let up = self.world_up();
-        reconstruct_with_up(frame, det, mvs, &self.config, up, &mut self.floor)
+        let stream = StreamState {
+            floor: &mut self.floor,
+            manhattan: &mut self.manhattan,
+        };
+        reconstruct_with_up(frame, det, mvs, &self.config, up, stream)
     }
 }
 
@@ -280,16 +299,25 @@ pub fn reconstruct(
     Reconstructor::new(*config).reconstruct(frame, det, mvs)
 }
 
+/// What reconstruction remembers of the stream so far (updated with each frame).
+struct StreamState<'a> {
+    /// The floor's height.
+    floor: &'a mut FloorEstimator,
+    /// The dominant wall direction.
+    manhattan: &'a mut ManhattanEstimator,
+}
+
 /// [`reconstruct`] with the world up (unit) given, `None` = unknown (no gravity classes or snapping),
-/// and the floor height seen by the stream so far (updated with this frame's).
+/// and what the stream has seen so far.
 fn reconstruct_with_up(
     frame: &PosedFrame,
     det: &Detections,
     mvs: &MvsOutput,
     config: &ReconstructConfig,
     world_up: Option<DVec3>,
-    floor: &mut FloorEstimator,
+    stream: StreamState,
 ) -> Reconstruction {
+    let StreamState { floor, manhattan } = stream;
     let (gw, gh) = det.labels.size();
     let k_grid = frame.intrinsics.downscaled(det.scale);
     let n_grid = (gw * gh) as usize;
@@ -468,8 +496,19 @@ fn reconstruct_with_up(
     let pose = frame.world_from_cam;
     let up_cam: Option<DVec3> = world_up.map(|u| pose.rotation.transpose() * u);
     let mut rejected_nonplanar = 0;
+    let manhattan_snap = f64::from(config.manhattan_snap_deg).to_radians();
+    let manhattan_cam = match world_up {
+        Some(up) if config.manhattan_snap_deg > 0.0 && config.gravity_snap_deg > 0.0 => {
+            manhattan.axis(up).map(|a| pose.rotation.transpose() * a)
+        }
+        _ => None,
+    };
     struct Kept {
         q: DVec3,
+        /// Held to the stream's wall directions: the normal before that.
+        held_from: Option<DVec3>,
+        /// The normal of its floor-contact line, where that was long enough to give one.
+        contact_normal: Option<DVec3>,
         mask: Raster<bool>,
         residual: f32,
         area: usize,
@@ -496,6 +535,26 @@ fn reconstruct_with_up(
                 }
             }
             _ => c.q(),
+        };
+        // Upright planes near the stream's wall directions are held to them where the pixels
+        // agree about as well.
+        let held = match (up_cam, manhattan_cam) {
+            (Some(up), Some(axis)) => q
+                .try_normalize()
+                .and_then(|n| manhattan::nearest_axis(n, up, axis, manhattan_snap))
+                .and_then(|m| c.q_along(m))
+                .filter(|h| {
+                    let (rh, rq) = (
+                        residual_of(*h, &c.members, true),
+                        residual_of(q, &c.members, true),
+                    );
+                    rh <= (rq * 1.25).max(rq + 0.005)
+                }),
+            _ => None,
+        };
+        let (q, held_from) = match held {
+            Some(h) => (h, q.try_normalize()),
+            None => (q, None),
         };
         let mut mask = Raster::filled(gw, gh, false);
         let mut residuals = Residuals::default();
@@ -533,6 +592,8 @@ fn reconstruct_with_up(
         }
         kept.push(Kept {
             q,
+            held_from,
+            contact_normal: None,
             mask,
             residual,
             area,
@@ -594,8 +655,34 @@ fn reconstruct_with_up(
             if upright {
                 let contacts =
                     contact::floor_contacts(&k.mask, k.bbox, &floor_mask, &k_grid, floor_q);
-                if let Some(q) = contact::refit_on_floor(k.q, up, &contacts) {
-                    k.q = q;
+                let fitted = contact::refit_on_floor(k.q, up, &contacts, true);
+                k.contact_normal = fitted
+                    .filter(|f| f.azimuth)
+                    .and_then(|f| f.q.try_normalize());
+                // A plane held to the wall directions keeps its normal; only its distance moves.
+                let applied = match k.held_from {
+                    Some(_) => contact::refit_on_floor(k.q, up, &contacts, false),
+                    None => fitted,
+                };
+                if let Some(f) = applied {
+                    k.q = f.q;
+                }
+            }
+        }
+    }
+
+    // Upright planes vote for the stream's wall directions with the normals of their floor-contact
+    // lines: the pooled normals of blank walls are biased by degrees, and a held normal would only
+    // vote for the direction it was held to.
+    if let (Some(up), Some(up_c)) = (world_up, up_cam) {
+        for k in &kept {
+            let area_frac = k.area as f64 / n_grid as f64;
+            if let Some(n) = k.contact_normal
+                && area_frac >= MANHATTAN_VOTE_AREA
+            {
+                // Exactly upright for the estimator (the fit is, up to rounding).
+                if let Some(n) = (n - up_c * n.dot(up_c)).try_normalize() {
+                    manhattan.observe(up, pose.rotation * n, area_frac);
                 }
             }
         }
