@@ -58,8 +58,7 @@ pub fn dominant_axis(up: DVec3, planes: impl Iterator<Item = (DVec3, f64)>) -> O
 
 /// Azimuth bins of the streaming estimate, over 90°.
 const BINS: usize = 90;
-/// The estimate needs this much vote weight in all (summed image-area fractions of upright planes:
-/// ten frames with a wall over a tenth of the view).
+/// The estimate needs this much vote weight in all (ten planes at reconstruction's vote weight).
 const MIN_SUPPORT: f64 = 1.0;
 /// Two up directions closer than this (cosine) are the same; a new one starts the estimate over.
 const SAME_UP_COS: f64 = 0.9999;

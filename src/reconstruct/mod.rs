@@ -95,8 +95,12 @@ pub const MIN_RELIABLE: usize = 12;
 /// A horizontal surface less than this above the floor is floor, metres.
 const FLOOR_HEIGHT_M: f64 = 0.15;
 /// Upright planes covering at least this fraction of the image vote for the stream's wall
-/// directions.
+/// directions …
 const MANHATTAN_VOTE_AREA: f64 = 0.03;
+/// … each with this weight, whatever its area (on the synthetic rooms the area-weighted mean of the
+/// votes lay 0.2–1.0° from their median, pulled by a few large far walls); ten votes make the
+/// estimate ([`ManhattanEstimator`] needs a weight of 1).
+const MANHATTAN_VOTE_WEIGHT: f64 = 0.1;
 
 impl Default for ReconstructConfig {
     fn default() -> Self {
@@ -672,8 +676,8 @@ fn reconstruct_with_up(
     }
 
     // Upright planes vote for the stream's wall directions with the normals of their floor-contact
-    // lines: the pooled normals of blank walls are biased by degrees, and a held normal would only
-    // vote for the direction it was held to.
+    // lines, one vote each: the pooled normals of blank walls are biased by degrees, and a held
+    // normal would only vote for the direction it was held to.
     if let (Some(up), Some(up_c)) = (world_up, up_cam) {
         for k in &kept {
             let area_frac = k.area as f64 / n_grid as f64;
@@ -682,7 +686,7 @@ fn reconstruct_with_up(
             {
                 // Exactly upright for the estimator (the fit is, up to rounding).
                 if let Some(n) = (n - up_c * n.dot(up_c)).try_normalize() {
-                    manhattan.observe(up, pose.rotation * n, area_frac);
+                    manhattan.observe(up, pose.rotation * n, MANHATTAN_VOTE_WEIGHT);
                 }
             }
         }
