@@ -43,6 +43,7 @@ fn patch(
         normal_sigma_rad: 0.0,
         camera,
         up: Some(DVec3::Z),
+        wall_axis: None,
     }
 }
 

@@ -166,6 +166,7 @@ mod tests {
                 normal_sigma_rad: 0.0,
                 camera: DVec3::new(f as f64 * 0.2, 0.0, 1.5),
                 up: None,
+                wall_axis: None,
             }]);
         }
         map

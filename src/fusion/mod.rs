@@ -5,9 +5,11 @@
 //! exactly the fit of all their points, and its spread along the normal is the uncertainty. Where
 //! the observations carry the world up, a fit within `gravity_snap_deg` of level or upright keeps
 //! its normal exactly so (the depth errors of single frames are correlated along a wall and tilt a
-//! free fit by several degrees). An upright plane within `manhattan_snap_deg` of the map's dominant
-//! wall directions (estimated from the confirmed upright planes' own fits, azimuths modulo 90°) is
-//! held to them too: the azimuth of a far wall is what one frame's depth errors spoil most. Its
+//! free fit by several degrees). An upright plane within `manhattan_snap_deg` of the dominant wall
+//! directions is held to them too: the azimuth of a far wall is what one frame's depth errors spoil
+//! most. The directions are the stream's as reconstruction fitted them to floor-contact lines
+//! ([`PlaneObservation::wall_axis`]), or, without those, the map's own estimate from its confirmed
+//! upright planes' fits (azimuths modulo 90°). Its
 //! extent is an occupancy grid on the plane ([`extent`]).
 //!
 //! Per frame ([`PlaneMap::integrate`]): every observation looks up the planes whose cells share a
@@ -771,10 +773,15 @@ impl PlaneMap {
     /// and their neighbourhoods, not by the map size.
     pub fn integrate(&mut self, observations: &[PlaneObservation]) -> IntegrateOutcome {
         self.frames += 1;
-        if self.config.manhattan_snap_deg > 0.0
-            && self.frames.is_multiple_of(MANHATTAN_EVERY_FRAMES)
-        {
-            self.manhattan = self.estimate_manhattan();
+        // The stream's wall directions from reconstruction (fitted to floor-contact lines) where
+        // it has them; else the map's own estimate from its planes' fits, which the per-frame
+        // tilt of far walls biases (3.7° off on the seed-3 room, against 0.5° given).
+        if self.config.manhattan_snap_deg > 0.0 {
+            if let Some(axis) = observations.iter().find_map(|o| o.wall_axis) {
+                self.manhattan = Some(axis);
+            } else if self.frames.is_multiple_of(MANHATTAN_EVERY_FRAMES) {
+                self.manhattan = self.estimate_manhattan();
+            }
         }
         let mut out = IntegrateOutcome {
             observations: observations.len(),
@@ -1324,6 +1331,7 @@ mod tests {
             normal_sigma_rad: 0.0,
             camera: DVec3::new(frame_id as f64 * 0.2, 0.0, 1.0),
             up: None,
+            wall_axis: None,
         }
     }
 
@@ -1428,6 +1436,31 @@ mod tests {
         );
         // Slanted with the up known: 6 sightings and 0.6 m.
         assert_eq!(confirmed_at(40.0, Some(DVec3::Z)), Some(5));
+    }
+
+    #[test]
+    fn the_wall_directions_reconstruction_gives_hold_an_upright_plane() {
+        // A wall 5° off −y in azimuth, three sightings, the world up +z known.
+        let t = 5f64.to_radians();
+        let normal = DVec3::new(t.sin(), -t.cos(), 0.0);
+        let fused = |axis: Option<DVec3>| {
+            let mut map = PlaneMap::new(config());
+            for f in 0..3 {
+                let mut o = rect_obs(f, normal, DVec3::new(0.0, 2.0, 0.0), (3.0, 2.0), 0.0, 2.0);
+                o.up = Some(DVec3::Z);
+                o.wall_axis = axis;
+                map.integrate(&[o]);
+            }
+            let planes: Vec<&GlobalPlane> = map.planes().collect();
+            assert_eq!(planes.len(), 1);
+            planes[0].plane.normal
+        };
+        // Given +x as the stream's wall direction: held to its side axis −y.
+        let n = fused(Some(DVec3::X));
+        assert!(n.dot(DVec3::NEG_Y) > 1.0 - 1e-12, "{n}");
+        // Without it (and no estimate of the map's own yet): the fit keeps its azimuth.
+        let n = fused(None);
+        assert!((n.dot(normal) - 1.0).abs() < 1e-9, "{n}");
     }
 
     #[test]

@@ -74,6 +74,8 @@ pub struct PlaneObservation {
     pub camera: DVec3,
     /// World up (unit) as the frame's reconstruction knew it, `None` where unknown.
     pub up: Option<DVec3>,
+    /// The stream's dominant wall direction as the frame's reconstruction knew it.
+    pub wall_axis: Option<DVec3>,
 }
 
 /// The observations of one frame's reconstruction; `pixel_depth` is the frame's pixel-planar MVS
@@ -160,6 +162,7 @@ pub fn observe(
             normal_sigma_rad,
             camera,
             up: rec.world_up,
+            wall_axis: rec.wall_axis,
         });
     }
     out

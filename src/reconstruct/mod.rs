@@ -150,6 +150,9 @@ pub struct Reconstruction {
     pub rejected_nonplanar: usize,
     /// The world up (unit) that classes and snapping used, `None` where it was unknown.
     pub world_up: Option<DVec3>,
+    /// The dominant wall direction of the stream so far (world, horizontal unit vector; the others
+    /// are it turned by multiples of 90°), `None` before it is known.
+    pub wall_axis: Option<DVec3>,
 }
 
 struct Candidate {
@@ -767,6 +770,7 @@ fn reconstruct_with_up(
         depth,
         rejected_nonplanar,
         world_up,
+        wall_axis: world_up.and_then(|u| manhattan.axis(u)),
     }
 }
 
