@@ -12,8 +12,12 @@
 //! flat (textureless: MVS carried their plane in from neighbours, often from the far side of an
 //! edge) weigh little in the pooling and are left out of the planarity and merge residuals, so a
 //! blank wall or ceiling takes the plane of its matched border instead of being rejected as
-//! non-planar. Stitching: where instance masks overlap the nearest positive plane depth wins;
-//! pixels outside every mask keep the pixel-planar depth.
+//! non-planar. Gravity and the stream constrain the planes further: normals near level or upright
+//! are snapped to it, upright planes near the stream's wall directions are held to them, and
+//! upright planes that stand on the floor take their distance (and, where the contact is long,
+//! their azimuth) from where they meet the stream's floor ([`contact`]). Stitching: where instance
+//! masks overlap the nearest positive plane depth wins; pixels outside every mask keep the
+//! pixel-planar depth.
 
 mod contact;
 
