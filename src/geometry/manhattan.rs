@@ -8,10 +8,10 @@ use glam::{DVec2, DVec3};
 
 /// Smallest agreement (resultant length over total weight of the azimuth votes, 0–1) for a
 /// Manhattan frame to be used.
-const MIN_AGREEMENT: f64 = 0.5;
+pub const MIN_AGREEMENT: f64 = 0.5;
 /// Planes whose azimuth lies this far from the Manhattan frame's first estimate are left out of its
 /// refinement, degrees.
-const INLIER_DEG: f64 = 8.0;
+pub const INLIER_DEG: f64 = 8.0;
 
 /// The Manhattan axis nearest to the upright normal `n` (one of ±`axis`, ±`up × axis`) when it
 /// lies within `snap` radians of it; `None` for other planes (and for normals not upright).
@@ -59,7 +59,7 @@ pub fn dominant_axis(up: DVec3, planes: impl Iterator<Item = (DVec3, f64)>) -> O
 /// Azimuth bins of the streaming estimate, over 90°.
 const BINS: usize = 90;
 /// The estimate needs this much vote weight in all (ten planes at reconstruction's vote weight).
-const MIN_SUPPORT: f64 = 1.0;
+pub const MIN_SUPPORT: f64 = 1.0;
 /// Two up directions closer than this (cosine) are the same; a new one starts the estimate over.
 const SAME_UP_COS: f64 = 0.9999;
 

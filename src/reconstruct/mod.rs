@@ -15,7 +15,7 @@
 //! non-planar. Gravity and the stream constrain the planes further: normals near level or upright
 //! are snapped to it, upright planes near the stream's wall directions are held to them, and
 //! upright planes that stand on the floor take their distance (and, where the contact is long,
-//! their azimuth) from where they meet the stream's floor ([`contact`]). Stitching: where instance
+//! their azimuth) from where they meet the stream's floor (`contact`). Stitching: where instance
 //! masks overlap the nearest positive plane depth wins; pixels outside every mask keep the
 //! pixel-planar depth.
 
