@@ -140,6 +140,20 @@ mod tests {
         DVec3::new(a.cos(), a.sin(), 0.0)
     }
 
+    /// Degrees between `axis` and the nearest of the four wall directions `base_deg` + k·90°.
+    fn degrees_off_frame(axis: DVec3, base_deg: f64) -> f64 {
+        [0.0, 90.0, 180.0, 270.0]
+            .map(|k| {
+                azimuth(base_deg + k)
+                    .dot(axis)
+                    .clamp(-1.0, 1.0)
+                    .acos()
+                    .to_degrees()
+            })
+            .into_iter()
+            .fold(f64::INFINITY, f64::min)
+    }
+
     #[test]
     fn the_manhattan_axis_is_the_weighted_mean_azimuth_modulo_90_degrees() {
         // Walls at 3°, 93° and 183° (+2° and −2° noise on two more) and a wrong plane at 25°, which
@@ -153,16 +167,7 @@ mod tests {
             (25.0, 1.0),
         ];
         let axis = dominant_axis(DVec3::Z, walls.iter().map(|&(d, w)| (azimuth(d), w))).unwrap();
-        let off = [0.0, 90.0, 180.0, 270.0]
-            .map(|k| {
-                azimuth(3.0 + k)
-                    .dot(axis)
-                    .clamp(-1.0, 1.0)
-                    .acos()
-                    .to_degrees()
-            })
-            .into_iter()
-            .fold(f64::INFINITY, f64::min);
+        let off = degrees_off_frame(axis, 3.0);
         assert!(off < 1e-5, "{axis} is {off}° from the 3° frame"); // acos near 1: ~1e-6° of rounding
         assert!(axis.z.abs() < 1e-12);
         // Walls 45° apart in equal weight disagree completely; level planes do not vote.
@@ -206,16 +211,7 @@ mod tests {
         e.observe(up, azimuth(40.0), 0.2);
         e.observe(up, DVec3::Z, 1.0);
         let axis = e.axis(up).unwrap();
-        let off = [0.0, 90.0, 180.0, 270.0]
-            .map(|k| {
-                azimuth(10.0 + k)
-                    .dot(axis)
-                    .clamp(-1.0, 1.0)
-                    .acos()
-                    .to_degrees()
-            })
-            .into_iter()
-            .fold(f64::INFINITY, f64::min);
+        let off = degrees_off_frame(axis, 10.0);
         assert!(off < 0.01, "{off}°");
         // Another up starts over.
         e.observe(DVec3::Y, DVec3::X, 0.5);

@@ -77,21 +77,17 @@ pub fn floor_contacts(
 /// A plane refitted to its floor contact.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FloorRefit {
-    /// The plane (`qᵀX = 1`, camera frame).
-    pub q: DVec3,
-    /// Whether its azimuth came from the contact line (else only its distance).
-    pub azimuth: bool,
+    /// The plane with its normal kept and its distance from the contact (`qᵀX = 1`, camera
+    /// frame).
+    pub distance_only: DVec3,
+    /// The plane of the contact line, azimuth included, where the line is long enough.
+    pub line: Option<DVec3>,
 }
 
 /// The upright plane `q` (camera frame, `qᵀX = 1`; `up` the camera-frame world up) refitted to its
-/// floor `contacts`, its azimuth too where `fit_azimuth`; `None` where there are too few, or the
-/// refit would move it more than [`MAX_CHANGE`] (an occlusion edge, not a contact).
-pub fn refit_on_floor(
-    q: DVec3,
-    up: DVec3,
-    contacts: &[DVec3],
-    fit_azimuth: bool,
-) -> Option<FloorRefit> {
+/// floor `contacts`; `None` where there are too few, or the refit would move it more than
+/// [`MAX_CHANGE`] (an occlusion edge, not a contact).
+pub fn refit_on_floor(q: DVec3, up: DVec3, contacts: &[DVec3]) -> Option<FloorRefit> {
     let n = q.try_normalize()?;
     let dist = 1.0 / q.length();
     if contacts.len() < MIN_POINTS {
@@ -115,33 +111,40 @@ pub fn refit_on_floor(
     if (inliers.len() as f64) < MIN_INLIER_FRACTION * contacts.len() as f64 {
         return None;
     }
-    if fit_azimuth && inliers.len() >= MIN_POINTS {
-        let m = inliers.len() as f64;
-        let (ma, mb) = inliers
-            .iter()
-            .fold((0.0, 0.0), |(sa, sb), (a, b)| (sa + a / m, sb + b / m));
-        let (mut saa, mut sbb, mut sab) = (0.0, 0.0, 0.0);
-        for (a, b) in &inliers {
-            saa += (a - ma) * (a - ma) / m;
-            sbb += (b - mb) * (b - mb) / m;
-            sab += (a - ma) * (b - mb) / m;
-        }
-        let theta = 0.5 * (2.0 * sab).atan2(sbb - saa);
-        if sbb.sqrt() > MIN_SPREAD_M && theta.abs() < MAX_TURN_DEG.to_radians() {
-            let n2 = (n * theta.cos() - e2 * theta.sin()).try_normalize()?;
-            let d2 = n2.dot(n * ma + e2 * mb);
-            if near(d2) {
-                return Some(FloorRefit {
-                    q: n2 / d2,
-                    azimuth: true,
-                });
-            }
-        }
-    }
     Some(FloorRefit {
-        q: n / median,
-        azimuth: false,
+        distance_only: n / median,
+        line: line_plane(n, e2, &inliers, &near),
     })
+}
+
+/// The plane through the contact line of `inliers` (coordinates along `n` and along the plane
+/// `e2`), where they spread far enough, turn `n` little enough and keep the distance `near`.
+fn line_plane(
+    n: DVec3,
+    e2: DVec3,
+    inliers: &[(f64, f64)],
+    near: &impl Fn(f64) -> bool,
+) -> Option<DVec3> {
+    if inliers.len() < MIN_POINTS {
+        return None;
+    }
+    let m = inliers.len() as f64;
+    let (ma, mb) = inliers
+        .iter()
+        .fold((0.0, 0.0), |(sa, sb), (a, b)| (sa + a / m, sb + b / m));
+    let (mut saa, mut sbb, mut sab) = (0.0, 0.0, 0.0);
+    for (a, b) in inliers {
+        saa += (a - ma) * (a - ma) / m;
+        sbb += (b - mb) * (b - mb) / m;
+        sab += (a - ma) * (b - mb) / m;
+    }
+    let theta = 0.5 * (2.0 * sab).atan2(sbb - saa);
+    if sbb.sqrt() <= MIN_SPREAD_M || theta.abs() >= MAX_TURN_DEG.to_radians() {
+        return None;
+    }
+    let n2 = (n * theta.cos() - e2 * theta.sin()).try_normalize()?;
+    let d2 = n2.dot(n * ma + e2 * mb);
+    near(d2).then(|| n2 / d2)
 }
 
 #[cfg(test)]
@@ -171,9 +174,8 @@ mod tests {
         let truth = wall(5.0, 4.0);
         // The pooled plane: 0.3 m too near and 4° off.
         let pooled = wall(1.0, 3.7);
-        let refit = refit_on_floor(pooled, up, &contacts_of(truth), true).unwrap();
-        assert!(refit.azimuth);
-        let refit = refit.q;
+        let refit = refit_on_floor(pooled, up, &contacts_of(truth)).unwrap();
+        let refit = refit.line.unwrap();
         let angle = refit
             .normalize_or_zero()
             .dot(truth.normalize_or_zero())
@@ -192,9 +194,9 @@ mod tests {
             .iter()
             .map(|x| DVec3::new(*x, 1.5, 4.0))
             .collect();
-        let refit = refit_on_floor(wall(3.0, 3.8), up, &pts, true).unwrap();
-        assert!(!refit.azimuth);
-        let refit = refit.q;
+        let refit = refit_on_floor(wall(3.0, 3.8), up, &pts).unwrap();
+        assert_eq!(refit.line, None);
+        let refit = refit.distance_only;
         assert!(
             (refit
                 .normalize_or_zero()
@@ -212,11 +214,11 @@ mod tests {
     fn an_occlusion_edge_far_behind_the_plane_is_not_a_contact() {
         let up = DVec3::new(0.0, -1.0, 0.0);
         // A table front at 2 m whose "contacts" are floor seen 3.8 m away below its edge.
-        let refit = refit_on_floor(wall(0.0, 2.0), up, &contacts_of(wall(0.0, 3.8)), true);
+        let refit = refit_on_floor(wall(0.0, 2.0), up, &contacts_of(wall(0.0, 3.8)));
         assert_eq!(refit, None);
         // And too few points: nothing.
         assert_eq!(
-            refit_on_floor(wall(0.0, 2.0), up, &contacts_of(wall(0.0, 2.1))[..3], true),
+            refit_on_floor(wall(0.0, 2.0), up, &contacts_of(wall(0.0, 2.1))[..3]),
             None
         );
     }
@@ -228,12 +230,11 @@ mod tests {
         let mut pts = contacts_of(wall(45.0, 2.0));
         pts.truncate(8);
         pts.extend(contacts_of(wall(-45.0, 2.0)).into_iter().take(8));
-        assert_eq!(refit_on_floor(wall(0.0, 1.6), up, &pts, true), None);
+        assert_eq!(refit_on_floor(wall(0.0, 1.6), up, &pts), None);
         // A held normal keeps its direction: only the distance moves.
-        let refit =
-            refit_on_floor(wall(2.0, 3.8), up, &contacts_of(wall(5.0, 4.0)), false).unwrap();
-        assert!(!refit.azimuth);
-        assert!(refit.q.normalize_or_zero().dot(wall(2.0, 1.0)) > 1.0 - 1e-12);
+        let refit = refit_on_floor(wall(2.0, 3.8), up, &contacts_of(wall(5.0, 4.0))).unwrap();
+        assert!(refit.line.is_some());
+        assert!(refit.distance_only.normalize_or_zero().dot(wall(2.0, 1.0)) > 1.0 - 1e-12);
     }
 
     #[test]

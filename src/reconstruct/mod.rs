@@ -627,29 +627,21 @@ fn reconstruct_with_up(
         .filter_map(|k| Some((horizontal_below(k.q)?, k.area as f64 / n_grid as f64)))
         .max_by(|a, b| a.0.total_cmp(&b.0));
     let own_height = lowest.map(|(dist, _)| dist);
-    // The camera's height above the floor the stream has seen (before this frame).
-    let mut stream_height = None;
-    let camera_height = match world_up {
-        Some(up) => {
-            let camera = pose.translation.dot(up);
-            let seen = floor.floor(up);
-            stream_height = seen.map(|f| camera - f).filter(|h| *h > 0.0);
-            if let Some((dist, weight)) = lowest {
-                floor.observe(up, camera - dist, weight);
-            }
-            match seen {
-                Some(f) if own_height.is_none_or(|d| camera - d >= f + FLOOR_HEIGHT_M) => {
-                    Some(camera - f)
-                }
-                _ => own_height,
-            }
-        }
-        None => own_height,
+    // The camera's height above the floor the stream has seen before this frame.
+    let stream_height = world_up.and_then(|up| Some(pose.translation.dot(up) - floor.floor(up)?));
+    if let (Some(up), Some((dist, weight))) = (world_up, lowest) {
+        floor.observe(up, pose.translation.dot(up) - dist, weight);
+    }
+    let camera_height = match stream_height {
+        Some(h) if own_height.is_none_or(|d| d <= h - FLOOR_HEIGHT_M) => Some(h),
+        _ => own_height,
     };
 
     // Upright planes standing on the floor take its plane where they meet it (`contact`), the
     // floor being the stream's: fused over many frames, where a frame's own can be 10 % off.
-    if let (Some(up), Some(cam_h), Some(stream_h)) = (up_cam, camera_height, stream_height) {
+    if let (Some(up), Some(cam_h), Some(stream_h)) =
+        (up_cam, camera_height, stream_height.filter(|h| *h > 0.0))
+    {
         let mut floor_mask = Raster::filled(gw, gh, false);
         for k in &kept {
             if horizontal_below(k.q).is_some_and(|d| cam_h - d < FLOOR_HEIGHT_M) {
@@ -666,17 +658,14 @@ fn reconstruct_with_up(
             if upright {
                 let contacts =
                     contact::floor_contacts(&k.mask, k.bbox, &floor_mask, &k_grid, floor_q);
-                let fitted = contact::refit_on_floor(k.q, up, &contacts, true);
-                k.contact_normal = fitted
-                    .filter(|f| f.azimuth)
-                    .and_then(|f| f.q.try_normalize());
-                // A plane held to the wall directions keeps its normal; only its distance moves.
-                let applied = match k.held_from {
-                    Some(_) => contact::refit_on_floor(k.q, up, &contacts, false),
-                    None => fitted,
-                };
-                if let Some(f) = applied {
-                    k.q = f.q;
+                if let Some(f) = contact::refit_on_floor(k.q, up, &contacts) {
+                    k.contact_normal = f.line.and_then(|l| l.try_normalize());
+                    // A plane held to the wall directions keeps its normal; only its distance
+                    // moves.
+                    k.q = match (k.held_from, f.line) {
+                        (None, Some(line)) => line,
+                        _ => f.distance_only,
+                    };
                 }
             }
         }
