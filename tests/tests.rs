@@ -13,6 +13,8 @@ mod map;
 mod mvs;
 /// The streaming pipeline in-process, and its Rerun output.
 mod pipeline;
+/// Reconstruction over a stream: floor contact and wall directions against single frames.
+mod reconstruct;
 /// The project's recording layout: writer → reader round trip.
 mod recording;
 /// Shared memory across processes: lossless delivery, real-time drops, malformed input, restarts.

@@ -67,10 +67,13 @@ pub struct ReconstructConfig {
     /// it off. By default 20.
     pub gravity_snap_deg: f32,
     /// Upright planes within this many degrees of the wall directions the stream has seen (the
-    /// Manhattan frame: [`ManhattanEstimator`], fed with the frames' large upright planes) are
-    /// held to them, unless the pixels fit clearly worse: the azimuth of a blank or oblique wall is
-    /// what one frame's plane MVS gets most wrong. Needs the world up and `gravity_snap_deg` > 0;
-    /// 0 turns it off. By default 15.
+    /// Manhattan frame: [`ManhattanEstimator`], fed with the frames' floor-contact lines) are held
+    /// to them: the azimuth of a blank or oblique wall is what one frame's plane MVS gets most
+    /// wrong. Needs the world up and `gravity_snap_deg` > 0; 0 turns it off. By default 15. An
+    /// object turned less than this from the walls is held too; on four 300-frame synthetic rooms
+    /// (boxes and chairs at random yaw) holding every such plane instead of only those whose
+    /// pixels fit about as well cost 0.007 plane AP, gained 0.006 AP@0.2 m and raised map
+    /// precision 0.718 → 0.843, recall 0.284 → 0.325.
     pub manhattan_snap_deg: f32,
     /// Pixels whose own MVS cost curve dips less than this below its mean
     /// ([`MvsOutput::matchability_work`]: textureless, their plane was carried in from neighbours)
@@ -137,7 +140,8 @@ pub struct ReconstructedPlane {
     pub world: Option<WorldPlane>,
     /// Binary mask on the detector grid.
     pub mask: Raster<bool>,
-    /// Median relative inverse-depth residual of its pixels.
+    /// Median relative inverse-depth residual of its pixels to the plane they fit (before any
+    /// hold to the wall directions).
     pub residual: f32,
 }
 
@@ -547,22 +551,21 @@ fn reconstruct_with_up(
             }
             _ => c.q(),
         };
-        // Upright planes near the stream's wall directions are held to them where the pixels
-        // agree about as well.
+        // Upright planes near the stream's wall directions are held to them whatever their pixels
+        // prefer: the MVS depth of a blank or far wall is tilted by degrees, so its pixels favour
+        // the tilt (with a residual test as for gravity, 85 % of the wall observations of the
+        // seed-5 300-frame room stayed unheld, and the map fused fewer walls; see
+        // `manhattan_snap_deg`).
         let held = match (up_cam, manhattan_cam) {
             (Some(up), Some(axis)) => q
                 .try_normalize()
                 .and_then(|n| manhattan::nearest_axis(n, up, axis, manhattan_snap))
-                .and_then(|m| c.q_along(m))
-                .filter(|h| {
-                    let (rh, rq) = (
-                        residual_of(*h, &c.members, true),
-                        residual_of(q, &c.members, true),
-                    );
-                    rh <= (rq * 1.25).max(rq + 0.005)
-                }),
+                .and_then(|m| c.q_along(m)),
             _ => None,
         };
+        // Planarity is judged on the plane the pixels fit: a held wall fits its own tilted MVS
+        // depth worse, and was rejected as non-planar (plane AP 0.638 → 0.615 on the seed-3 room).
+        let fitted = q;
         let (q, held_from) = match held {
             Some(h) => (h, q.try_normalize()),
             None => (q, None),
@@ -583,7 +586,7 @@ fn reconstruct_with_up(
                             bbox[2].max(x + 1),
                             bbox[3].max(y + 1),
                         ];
-                        if let Some(res) = residual_at(q, x, y) {
+                        if let Some(res) = residual_at(fitted, x, y) {
                             residuals.push(res, reliable_at(x, y));
                         }
                     }

@@ -1,0 +1,144 @@
+//! Reconstruction over a stream: the state a `Reconstructor` carries from frame to frame (the
+//! floor's height, the wall directions learnt from floor-contact lines) and what it does to walls,
+//! against the same frames reconstructed one by one with no stream state.
+
+use glam::DVec3;
+use planemvs::dataset::FrameSource;
+use planemvs::detect::{Detector, RegionDetector};
+use planemvs::mvs::{Matcher, MvsConfig, SweepMatcher};
+use planemvs::reconstruct::{
+    ReconstructConfig, Reconstruction, Reconstructor, full_res_mask, reconstruct,
+};
+use planemvs::select::{KeyframeBuffer, SelectConfig};
+use planemvs::synth::{SynthConfig, SynthSequence};
+use planemvs::{PlaneClass, PosedFrame};
+use std::sync::Arc;
+
+/// Per reconstructed wall (its mask mostly on one GT wall): normal angle error, degrees, and the
+/// relative error of its distance from the camera.
+fn wall_errors(
+    seq: &SynthSequence,
+    frame: &PosedFrame,
+    index: usize,
+    rec: &Reconstruction,
+) -> Vec<(f64, f64)> {
+    let gt = seq.ground_truth(index).unwrap().unwrap();
+    let planes = seq.world_planes().unwrap();
+    let (w, h) = frame.size();
+    let labels = gt.instances.as_slice();
+    let mut out = Vec::new();
+    for p in &rec.planes {
+        let Some(world) = p.world else { continue };
+        let mask = full_res_mask(&p.mask, rec.scale, w, h);
+        let mut counts = std::collections::HashMap::<u16, usize>::new();
+        let mut area = 0usize;
+        for (m, l) in mask.iter().zip(labels) {
+            if *m {
+                area += 1;
+                *counts.entry(*l).or_default() += 1;
+            }
+        }
+        let Some((&id, &n)) = counts.iter().max_by_key(|(_, n)| **n) else {
+            continue;
+        };
+        let Some(g) = planes.iter().find(|g| g.id == id) else {
+            continue;
+        };
+        if g.class != PlaneClass::Wall || n * 2 < area {
+            continue;
+        }
+        let gt_world = g.world_plane().unwrap();
+        let angle = gt_world
+            .normal
+            .dot(world.normal)
+            .abs()
+            .clamp(0.0, 1.0)
+            .acos()
+            .to_degrees();
+        let camera = frame.world_from_cam.translation;
+        let (d_rec, d_gt) = (
+            world.signed_distance(camera).abs(),
+            gt_world.signed_distance(camera).abs(),
+        );
+        out.push((angle, (d_rec - d_gt).abs() / d_gt));
+    }
+    out
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+/// Degrees between a horizontal direction and the nearest of the world's x/y axes (the synthetic
+/// rooms' walls are axis-aligned).
+fn degrees_off_room_axes(axis: DVec3) -> f64 {
+    let a = axis.y.atan2(axis.x).to_degrees().rem_euclid(90.0);
+    a.min(90.0 - a)
+}
+
+#[test]
+fn over_a_stream_walls_are_held_to_the_learnt_room_axes_and_their_floor_contact() {
+    // Seed 5, 300 frames with sources picked as the pipeline picks them; walls scored on every
+    // 3rd frame once the stream knows its wall directions (from frame 50). Measured 2026-12-17:
+    // axis 0.46° off the room's; 158 walls; under 2° of their GT normal 31 % streamed against 8 %
+    // alone; median distance error 7.9 % against 10.4 %. The median angle (22.4° against 23.4°)
+    // is that of oblique near walls, beyond the 15° hold, and is not asserted.
+    let seq = SynthSequence::new(SynthConfig::new(5, 300));
+    let config = ReconstructConfig::default();
+    let matcher = SweepMatcher::new(MvsConfig::default()).unwrap();
+    let detector = RegionDetector::default();
+    let mut buffer = KeyframeBuffer::new(SelectConfig::default());
+    let mut stream = Reconstructor::new(config);
+    let (mut streamed, mut alone) = (Vec::new(), Vec::new());
+    let mut last_axis = None;
+    for i in 0..seq.len() {
+        let frame = Arc::new(seq.read(i).unwrap());
+        let sources = buffer.select_and_push(frame.clone());
+        if sources.is_empty() {
+            continue;
+        }
+        let refs: Vec<&PosedFrame> = sources.iter().map(|s| s.as_ref()).collect();
+        let mvs = matcher.estimate(&frame, &refs).unwrap();
+        let det = detector.detect(&frame);
+        let rec = stream.reconstruct(&frame, &det, &mvs);
+        // Every 3rd frame once the stream knows its wall directions.
+        if rec.wall_axis.is_some() && i % 3 == 0 {
+            streamed.extend(wall_errors(&seq, &frame, i, &rec));
+            alone.extend(wall_errors(
+                &seq,
+                &frame,
+                i,
+                &reconstruct(&frame, &det, &mvs, &config),
+            ));
+        }
+        last_axis = rec.wall_axis.or(last_axis);
+    }
+    let axis = last_axis.expect("the stream learns its wall directions");
+    let off = degrees_off_room_axes(axis);
+    let angle = |v: &[(f64, f64)]| median(v.iter().map(|e| e.0).collect());
+    let distance = |v: &[(f64, f64)]| median(v.iter().map(|e| e.1).collect());
+    let within_2deg =
+        |v: &[(f64, f64)]| v.iter().filter(|e| e.0 < 2.0).count() as f64 / v.len() as f64;
+    eprintln!(
+        "wall axis {off:.2}° off; walls {} streamed / {} alone: median angle {:.2}° / {:.2}°, \
+         under 2° {:.2} / {:.2}, median distance error {:.3} / {:.3}",
+        streamed.len(),
+        alone.len(),
+        angle(&streamed),
+        angle(&alone),
+        within_2deg(&streamed),
+        within_2deg(&alone),
+        distance(&streamed),
+        distance(&alone),
+    );
+    assert!(off < 2.0, "wall axis {off}° off the room's");
+    assert!(streamed.len() >= 50 && alone.len() >= 50);
+    assert!(
+        within_2deg(&streamed) > 0.2 && within_2deg(&streamed) > 2.0 * within_2deg(&alone),
+        "walls within 2°: {} streamed, {} alone",
+        within_2deg(&streamed),
+        within_2deg(&alone)
+    );
+    assert!(distance(&streamed) < 0.95 * distance(&alone));
+}
