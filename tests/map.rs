@@ -8,7 +8,9 @@ use planemvs::synth::{SynthConfig, SynthSequence};
 /// F-score 0.58; 2026-12-16, with the per-observation normal standard error and the parallax
 /// confirmation: precision 1.0 with 4 planes, recall 7/18, normal 0.61°, offset 2.2 cm, F-score
 /// 0.67; 2026-12-17, with the area-calibrated plane score: precision 1.0 with 4 planes, recall
-/// 7/18, normal 0.67°, offset 2.5 cm, F-score 0.66), with margin for run-to-run float
+/// 7/18, normal 0.67°, offset 2.5 cm, F-score 0.66; with walls held to the stream's wall
+/// directions: precision 1.0 with 4 planes, recall 7/18, normal 0.01°, offset 2.5 cm, F-score
+/// 0.69), with margin for run-to-run float
 /// differences: the map is sparse, but what it holds is right.
 #[test]
 fn a_300_frame_room_fuses_into_accurate_planes() {

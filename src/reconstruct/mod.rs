@@ -72,8 +72,8 @@ pub struct ReconstructConfig {
     /// wrong. Needs the world up and `gravity_snap_deg` > 0; 0 turns it off. By default 15. An
     /// object turned less than this from the walls is held too; on four 300-frame synthetic rooms
     /// (boxes and chairs at random yaw) holding every such plane instead of only those whose
-    /// pixels fit about as well cost 0.007 plane AP, gained 0.006 AP@0.2 m and raised map
-    /// precision 0.718 → 0.843, recall 0.284 → 0.325.
+    /// pixels fit about as well moved plane AP 0.590 → 0.589 and AP@0.2 m 0.443 → 0.452
+    /// (100-frame subsets), map precision 0.718 → 0.843 and recall 0.284 → 0.325.
     pub manhattan_snap_deg: f32,
     /// Pixels whose own MVS cost curve dips less than this below its mean
     /// ([`MvsOutput::matchability_work`]: textureless, their plane was carried in from neighbours)
