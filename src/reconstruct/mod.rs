@@ -554,8 +554,8 @@ fn reconstruct_with_up(
         // Upright planes near the stream's wall directions are held to them whatever their pixels
         // prefer: the MVS depth of a blank or far wall is tilted by degrees, so its pixels favour
         // the tilt (with a residual test as for gravity, 85 % of the wall observations of the
-        // seed-5 300-frame room stayed unheld, and the map fused fewer walls; see
-        // `manhattan_snap_deg`).
+        // seed-5 300-frame room were unheld, counting frames before the directions were known
+        // (about the first 50), and the map fused fewer walls; see `manhattan_snap_deg`).
         let held = match (up_cam, manhattan_cam) {
             (Some(up), Some(axis)) => q
                 .try_normalize()
