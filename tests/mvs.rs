@@ -243,12 +243,8 @@ fn synthetic_pairs_recover_the_gt_planes_textureless_walls_included() {
     assert!(errors.len() >= 8, "{} planes", errors.len());
     // Bounds from measurement (3 synthetic pairs, 20 planes ≥ 400 px, default settings, 2026-12-12):
     // median depth error 3.2–3.5 %, median normal error 15–20°; textureless walls are the weak spot.
-    let median = |mut v: Vec<f64>| {
-        v.sort_by(f64::total_cmp);
-        v[v.len() / 2]
-    };
-    let depth_med = median(errors.iter().map(|e| e.3).collect());
-    let normal_med = median(errors.iter().map(|e| e.2).collect());
+    let depth_med = crate::util::median(errors.iter().map(|e| e.3).collect());
+    let normal_med = crate::util::median(errors.iter().map(|e| e.2).collect());
     eprintln!(
         "median depth error {:.1} %, median normal error {normal_med:.1}°",
         100.0 * depth_med
@@ -261,7 +257,7 @@ fn synthetic_pairs_recover_the_gt_planes_textureless_walls_included() {
         .map(|e| e.3)
         .collect();
     assert!(walls.len() >= 3);
-    let wall_med = median(walls);
+    let wall_med = crate::util::median(walls);
     assert!(wall_med < 0.25, "median wall depth error {wall_med}");
 }
 

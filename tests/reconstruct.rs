@@ -3,7 +3,7 @@
 //! against the same frames reconstructed one by one with no stream state.
 
 use glam::DVec3;
-use planemvs::dataset::FrameSource;
+use planemvs::dataset::{FrameSource, GtPlane};
 use planemvs::detect::{Detector, RegionDetector};
 use planemvs::mvs::{Matcher, MvsConfig, SweepMatcher};
 use planemvs::reconstruct::{
@@ -14,18 +14,15 @@ use planemvs::synth::{SynthConfig, SynthSequence};
 use planemvs::{PlaneClass, PosedFrame};
 use std::sync::Arc;
 
-/// Per reconstructed wall (its mask mostly on one GT wall): normal angle error, degrees, and the
-/// relative error of its distance from the camera.
+/// Per reconstructed wall (its mask mostly on one GT wall, `labels` the frame's GT instance map):
+/// normal angle error, degrees, and the relative error of its distance from the camera.
 fn wall_errors(
-    seq: &SynthSequence,
+    planes: &[GtPlane],
+    labels: &[u16],
     frame: &PosedFrame,
-    index: usize,
     rec: &Reconstruction,
 ) -> Vec<(f64, f64)> {
-    let gt = seq.ground_truth(index).unwrap().unwrap();
-    let planes = seq.world_planes().unwrap();
     let (w, h) = frame.size();
-    let labels = gt.instances.as_slice();
     let mut out = Vec::new();
     for p in &rec.planes {
         let Some(world) = p.world else { continue };
@@ -65,11 +62,6 @@ fn wall_errors(
     out
 }
 
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    v[v.len() / 2]
-}
-
 /// Degrees between a horizontal direction and the nearest of the world's x/y axes (the synthetic
 /// rooms' walls are axis-aligned).
 fn degrees_off_room_axes(axis: DVec3) -> f64 {
@@ -85,6 +77,7 @@ fn over_a_stream_walls_are_held_to_the_learnt_room_axes_and_their_floor_contact(
     // alone; median distance error 7.9 % against 10.4 %. The median angle (22.4° against 23.4°)
     // is that of oblique near walls, beyond the 15° hold, and is not asserted.
     let seq = SynthSequence::new(SynthConfig::new(5, 300));
+    let planes = seq.world_planes().unwrap();
     let config = ReconstructConfig::default();
     let matcher = SweepMatcher::new(MvsConfig::default()).unwrap();
     let detector = RegionDetector::default();
@@ -104,20 +97,18 @@ fn over_a_stream_walls_are_held_to_the_learnt_room_axes_and_their_floor_contact(
         let rec = stream.reconstruct(&frame, &det, &mvs);
         // Every 3rd frame once the stream knows its wall directions.
         if rec.wall_axis.is_some() && i % 3 == 0 {
-            streamed.extend(wall_errors(&seq, &frame, i, &rec));
-            alone.extend(wall_errors(
-                &seq,
-                &frame,
-                i,
-                &reconstruct(&frame, &det, &mvs, &config),
-            ));
+            let gt = seq.ground_truth(i).unwrap().unwrap();
+            let labels = gt.instances.as_slice();
+            streamed.extend(wall_errors(planes, labels, &frame, &rec));
+            let single = reconstruct(&frame, &det, &mvs, &config);
+            alone.extend(wall_errors(planes, labels, &frame, &single));
         }
         last_axis = rec.wall_axis.or(last_axis);
     }
     let axis = last_axis.expect("the stream learns its wall directions");
     let off = degrees_off_room_axes(axis);
-    let angle = |v: &[(f64, f64)]| median(v.iter().map(|e| e.0).collect());
-    let distance = |v: &[(f64, f64)]| median(v.iter().map(|e| e.1).collect());
+    let angle = |v: &[(f64, f64)]| crate::util::median(v.iter().map(|e| e.0).collect());
+    let distance = |v: &[(f64, f64)]| crate::util::median(v.iter().map(|e| e.1).collect());
     let within_2deg =
         |v: &[(f64, f64)]| v.iter().filter(|e| e.0 < 2.0).count() as f64 / v.len() as f64;
     eprintln!(

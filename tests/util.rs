@@ -39,3 +39,9 @@ pub fn shared_data(rel: &str) -> Option<PathBuf> {
     let p = repo().join("..").join("shared").join("data").join(rel);
     p.is_dir().then_some(p)
 }
+
+/// The median of `v` (the upper one of an even count); `v` must not be empty.
+pub fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}

@@ -520,8 +520,8 @@ fn reconstruct_with_up(
     };
     struct Kept {
         q: DVec3,
-        /// Held to the stream's wall directions: the normal before that.
-        held_from: Option<DVec3>,
+        /// Held to the stream's wall directions.
+        held: bool,
         /// The normal of its floor-contact line, where that was long enough to give one.
         contact_normal: Option<DVec3>,
         mask: Raster<bool>,
@@ -535,7 +535,10 @@ fn reconstruct_with_up(
         if union_find_root(&mut parent, i) != i || c.members.is_empty() || c.s <= 0.0 {
             continue;
         }
-        let q = match up_cam {
+        // The plane the pixels fit (gravity-snapped where they agree). Planarity is judged on it:
+        // a wall held to the wall directions below fits its own tilted MVS depth worse, and was
+        // rejected as non-planar (100-frame seed-3 subset: plane AP 0.638 → 0.615).
+        let fitted = match up_cam {
             Some(up) if config.gravity_snap_deg > 0.0 => {
                 let snapped = c.q_snapped(up, f64::from(config.gravity_snap_deg).to_radians());
                 // Keep the snapped plane only where the pixels agree with it about as well.
@@ -553,23 +556,17 @@ fn reconstruct_with_up(
         };
         // Upright planes near the stream's wall directions are held to them whatever their pixels
         // prefer: the MVS depth of a blank or far wall is tilted by degrees, so its pixels favour
-        // the tilt (with a residual test as for gravity, 85 % of the wall observations of the
-        // seed-5 300-frame room were unheld, counting frames before the directions were known
-        // (about the first 50), and the map fused fewer walls; see `manhattan_snap_deg`).
+        // the tilt. With a residual test as for gravity, 85 % of the wall observations of the
+        // seed-5 300-frame room were unheld (frames before the directions were known included),
+        // and the map fused fewer walls; see `manhattan_snap_deg`.
         let held = match (up_cam, manhattan_cam) {
-            (Some(up), Some(axis)) => q
+            (Some(up), Some(axis)) => fitted
                 .try_normalize()
                 .and_then(|n| manhattan::nearest_axis(n, up, axis, manhattan_snap))
                 .and_then(|m| c.q_along(m)),
             _ => None,
         };
-        // Planarity is judged on the plane the pixels fit: a held wall fits its own tilted MVS
-        // depth worse, and was rejected as non-planar (plane AP 0.638 → 0.615 on the seed-3 room).
-        let fitted = q;
-        let (q, held_from) = match held {
-            Some(h) => (h, q.try_normalize()),
-            None => (q, None),
-        };
+        let q = held.unwrap_or(fitted);
         let mut mask = Raster::filled(gw, gh, false);
         let mut residuals = Residuals::default();
         let mut bbox = [u32::MAX, u32::MAX, 0, 0];
@@ -606,7 +603,7 @@ fn reconstruct_with_up(
         }
         kept.push(Kept {
             q,
-            held_from,
+            held: held.is_some(),
             contact_normal: None,
             mask,
             residual,
@@ -665,8 +662,8 @@ fn reconstruct_with_up(
                     k.contact_normal = f.line.and_then(|l| l.try_normalize());
                     // A plane held to the wall directions keeps its normal; only its distance
                     // moves.
-                    k.q = match (k.held_from, f.line) {
-                        (None, Some(line)) => line,
+                    k.q = match (k.held, f.line) {
+                        (false, Some(line)) => line,
                         _ => f.distance_only,
                     };
                 }
