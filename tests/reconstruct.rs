@@ -73,9 +73,10 @@ fn degrees_off_room_axes(axis: DVec3) -> f64 {
 fn over_a_stream_walls_are_held_to_the_learnt_room_axes_and_their_floor_contact() {
     // Seed 5, 300 frames with sources picked as the pipeline picks them; walls scored on every
     // 3rd frame once the stream knows its wall directions (from frame 50). Measured 2026-12-17:
-    // axis 0.46° off the room's; 158 walls; under 2° of their GT normal 31 % streamed against 8 %
-    // alone; median distance error 7.9 % against 10.4 %. The median angle (22.4° against 23.4°)
-    // is that of oblique near walls, beyond the 15° hold, and is not asserted.
+    // axis 0.11° off the room's; 160 walls; median angle to their GT normal 0.38° streamed
+    // against 23.1° alone, under 2° 51 % against 8 %; median distance error 4.1 % against 10.4 %.
+    // (Before slanted regions standing on the floor took the plane of their contact line: axis
+    // 0.46°, median angle 22.4°, under 2° 31 %, distance 7.9 %.)
     let seq = SynthSequence::new(SynthConfig::new(5, 300));
     let planes = seq.world_planes().unwrap();
     let config = ReconstructConfig::default();
@@ -126,10 +127,15 @@ fn over_a_stream_walls_are_held_to_the_learnt_room_axes_and_their_floor_contact(
     assert!(off < 2.0, "wall axis {off}° off the room's");
     assert!(streamed.len() >= 50 && alone.len() >= 50);
     assert!(
-        within_2deg(&streamed) > 0.2 && within_2deg(&streamed) > 2.0 * within_2deg(&alone),
+        angle(&streamed) < 2.0,
+        "median wall angle {}°",
+        angle(&streamed)
+    );
+    assert!(
+        within_2deg(&streamed) > 0.4 && within_2deg(&streamed) > 3.0 * within_2deg(&alone),
         "walls within 2°: {} streamed, {} alone",
         within_2deg(&streamed),
         within_2deg(&alone)
     );
-    assert!(distance(&streamed) < 0.95 * distance(&alone));
+    assert!(distance(&streamed) < 0.6 * distance(&alone));
 }

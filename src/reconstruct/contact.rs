@@ -8,11 +8,13 @@
 //! contact points fix the plane: its distance (the median along its normal) and, where they spread
 //! along the plane, its azimuth (a total-least-squares line in the horizontal plane). An occlusion
 //! edge (the floor seen below a table's front edge lies far behind it) would move the plane far,
-//! so larger changes than [`MAX_CHANGE`] are not taken.
+//! so larger changes than [`MAX_CHANGE`] are not taken. Where the pooled plane is slanted (plane
+//! MVS failed outright: a far wall 30–65° off), there is nothing to refit from, and the contact
+//! line alone gives the upright plane ([`upright_plane_on_floor_line`]).
 
 use crate::geometry::Intrinsics;
 use crate::raster::Raster;
-use glam::DVec3;
+use glam::{DVec2, DVec3};
 
 /// Planes within this of upright are refitted, degrees.
 pub const UPRIGHT_DEG: f64 = 5.0;
@@ -147,6 +149,90 @@ fn line_plane(
     near(d2).then(|| n2 / d2)
 }
 
+/// A line-fit contact point lies on the line within this fraction of its distance …
+const LINE_BAND: f64 = 0.02;
+/// … or within this, metres (near planes).
+const LINE_BAND_M: f64 = 0.03;
+/// Candidate lines (through pairs of contact points) tried for the one most points lie on.
+const LINE_CANDIDATES: usize = 32;
+
+/// The upright plane (camera frame, `qᵀX = 1`; `up` the camera-frame world up) through the line
+/// along which `contacts` meet the floor, whatever the plane's own fit: for a region whose pooled
+/// plane is slanted (neither level nor upright), which indoors is mostly plane MVS failing on a
+/// blank or far wall. The line is the one through a pair of points that most points lie on (the
+/// floor seen past an occluder lies behind it), refitted by total least squares to them; `None`
+/// where fewer than [`MIN_INLIER_FRACTION`] of the points lie on it (a region meeting the floor
+/// along two lines), or they spread less than [`MIN_SPREAD_M`] along it.
+pub fn upright_plane_on_floor_line(up: DVec3, contacts: &[DVec3]) -> Option<DVec3> {
+    if contacts.len() < MIN_POINTS {
+        return None;
+    }
+    let (e1, e2) = up.try_normalize()?.any_orthonormal_pair();
+    let flat: Vec<DVec2> = contacts
+        .iter()
+        .map(|x| DVec2::new(e1.dot(*x), e2.dot(*x)))
+        .collect();
+    // Points within the band of the line with unit `normal` through `centre`.
+    let on_line = |normal: DVec2, centre: DVec2| -> Vec<DVec2> {
+        let band = (LINE_BAND * normal.dot(centre).abs()).max(LINE_BAND_M);
+        flat.iter()
+            .copied()
+            .filter(|p| normal.dot(*p - centre).abs() < band)
+            .collect()
+    };
+    let m = flat.len();
+    let mut best: Vec<DVec2> = Vec::new();
+    for i in 0..LINE_CANDIDATES.min(m) {
+        // Pairs half the list apart: contacts come in raster order, so these lie far apart.
+        let (a, b) = (
+            flat[i * m / LINE_CANDIDATES.min(m)],
+            flat[(i * m / LINE_CANDIDATES.min(m) + m / 2) % m],
+        );
+        let Some(dir) = (b - a).try_normalize() else {
+            continue;
+        };
+        let inliers = on_line(dir.perp(), a);
+        if inliers.len() > best.len() {
+            best = inliers;
+        }
+    }
+    if best.len() < MIN_POINTS {
+        return None;
+    }
+    let (normal, centre, _) = tls_line(&best);
+    let inliers = on_line(normal, centre);
+    if inliers.len() < MIN_POINTS {
+        return None;
+    }
+    let (normal, centre, spread) = tls_line(&inliers);
+    if (inliers.len() as f64) < MIN_INLIER_FRACTION * m as f64 || spread <= MIN_SPREAD_M {
+        return None;
+    }
+    let n = e1 * normal.x + e2 * normal.y;
+    let d = n.dot(e1 * centre.x + e2 * centre.y);
+    // Orient the normal away from the camera: the plane lies at positive distance.
+    (d.abs() > 1e-6).then(|| n / d)
+}
+
+/// Total-least-squares line through 2D points: its unit normal, centroid and the standard
+/// deviation of the points along it.
+fn tls_line(points: &[DVec2]) -> (DVec2, DVec2, f64) {
+    let m = points.len() as f64;
+    let c = points.iter().copied().sum::<DVec2>() / m;
+    let (mut saa, mut sbb, mut sab) = (0.0, 0.0, 0.0);
+    for p in points {
+        let d = *p - c;
+        saa += d.x * d.x / m;
+        sbb += d.y * d.y / m;
+        sab += d.x * d.y / m;
+    }
+    // Major axis at angle φ from the first axis; the normal is it turned by 90°.
+    let phi = 0.5 * (2.0 * sab).atan2(saa - sbb);
+    let dir = DVec2::new(phi.cos(), phi.sin());
+    let along = saa * dir.x * dir.x + 2.0 * sab * dir.x * dir.y + sbb * dir.y * dir.y;
+    (dir.perp(), c, along.max(0.0).sqrt())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -235,6 +321,65 @@ mod tests {
         let refit = refit_on_floor(wall(2.0, 3.8), up, &contacts_of(wall(5.0, 4.0))).unwrap();
         assert!(refit.line.is_some());
         assert!(refit.distance_only.normalize_or_zero().dot(wall(2.0, 1.0)) > 1.0 - 1e-12);
+    }
+
+    fn angle_deg(a: DVec3, b: DVec3) -> f64 {
+        a.normalize_or_zero()
+            .dot(b.normalize_or_zero())
+            .clamp(-1.0, 1.0)
+            .acos()
+            .to_degrees()
+    }
+
+    #[test]
+    fn a_slanted_region_takes_the_upright_plane_of_its_floor_line() {
+        let up = DVec3::new(0.0, -1.0, 0.0);
+        // A wall turned 30° at 3.5 m, whatever the region's own (slanted) plane.
+        let truth = wall(30.0, 3.5);
+        let q = upright_plane_on_floor_line(up, &contacts_of(truth)).unwrap();
+        assert!(angle_deg(q, truth) < 1e-4, "{}°", angle_deg(q, truth));
+        assert!((1.0 / q.length() - 3.5).abs() < 1e-9);
+        // Upright, and facing away from the camera (positive distance along its normal).
+        assert!(q.dot(up).abs() < 1e-12 && q.z > 0.0);
+    }
+
+    #[test]
+    fn contact_points_off_the_line_are_trimmed() {
+        let up = DVec3::new(0.0, -1.0, 0.0);
+        let truth = wall(-20.0, 3.0);
+        // 20 points on the line, 8 outliers 0.4–0.75 m behind it (floor seen past an occluder).
+        let mut pts = contacts_of(truth);
+        let n = truth.normalize_or_zero();
+        let behind: Vec<DVec3> = (0..8u32)
+            .map(|i| pts[2 * i as usize] + n * (0.4 + 0.05 * f64::from(i)))
+            .collect();
+        pts.extend(behind);
+        let q = upright_plane_on_floor_line(up, &pts).unwrap();
+        assert!(angle_deg(q, truth) < 1e-4, "{}°", angle_deg(q, truth));
+        assert!((1.0 / q.length() - 3.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn two_floor_lines_or_a_short_one_give_no_upright_plane() {
+        let up = DVec3::new(0.0, -1.0, 0.0);
+        // Two box faces at right angles, 1 m of floor line each.
+        let mut pts: Vec<DVec3> = contacts_of(wall(45.0, 2.0)).into_iter().take(10).collect();
+        pts.extend(contacts_of(wall(-45.0, 2.0)).into_iter().take(10));
+        assert_eq!(upright_plane_on_floor_line(up, &pts), None);
+        // A contact 20 cm long (spread 0.06 m < 0.3 m): no line to trust.
+        let short: Vec<DVec3> = contacts_of(wall(10.0, 2.0))
+            .into_iter()
+            .skip(8)
+            .take(3)
+            .cycle()
+            .take(9)
+            .collect();
+        assert_eq!(upright_plane_on_floor_line(up, &short), None);
+        // Too few points.
+        assert_eq!(
+            upright_plane_on_floor_line(up, &contacts_of(wall(0.0, 2.0))[..4]),
+            None
+        );
     }
 
     #[test]

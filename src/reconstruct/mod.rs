@@ -15,7 +15,9 @@
 //! non-planar. Gravity and the stream constrain the planes further: normals near level or upright
 //! are snapped to it, upright planes near the stream's wall directions are held to them, and
 //! upright planes that stand on the floor take their distance (and, where the contact is long,
-//! their azimuth) from where they meet the stream's floor (`contact`). Stitching: where instance
+//! their azimuth) from where they meet the stream's floor (`contact`), and slanted regions that
+//! stand on it (plane MVS failing on a blank or far wall) the upright plane of that contact line.
+//! Stitching: where instance
 //! masks overlap the nearest positive plane depth wins; pixels outside every mask keep the
 //! pixel-planar depth.
 
@@ -101,6 +103,15 @@ pub const UNRELIABLE_WEIGHT: f64 = 0.02;
 pub const MIN_RELIABLE: usize = 12;
 /// A horizontal surface less than this above the floor is floor, metres.
 const FLOOR_HEIGHT_M: f64 = 0.15;
+/// Planes within this of level are level surfaces (classes, and no floor-contact refit), degrees.
+const LEVEL_DEG: f64 = 25.0;
+/// A slanted region takes the upright plane of its floor-contact line where its pixels' median
+/// relative inverse-depth residual to that plane is at most this: a loose check, since its MVS
+/// depth is what failed, that still refuses an occlusion edge (floor seen far behind the region).
+/// Measured on four 300-frame rooms (100 frames each, a first version of the line fit): 0.15,
+/// 0.3 and no check gave AP@0.2 m 0.464 / 0.466 / 0.466 and seed-5 stitched AbsRel
+/// 0.0402 / 0.0387 / 0.0419.
+const SLANTED_MAX_RESIDUAL: f32 = 0.3;
 /// Upright planes covering at least this fraction of the image vote for the stream's wall
 /// directions …
 const MANHATTAN_VOTE_AREA: f64 = 0.03;
@@ -614,8 +625,8 @@ fn reconstruct_with_up(
     }
 
     // Floor: the farthest large horizontal plane below the camera (its distance is the camera
-    // height) where it is the floor the stream has seen, or lower; where the frame's lowest surface
-    // is clearly above that floor (a close look at a sofa), the stream's floor.
+    // height) where it is the floor the stream has seen (or the stream has none yet); else the
+    // stream's floor.
     let horizontal_below = |q: DVec3| -> Option<f64> {
         let up = up_cam?;
         let n = q.try_normalize()?; // points from the camera towards the plane
@@ -632,8 +643,12 @@ fn reconstruct_with_up(
     if let (Some(up), Some((dist, weight))) = (world_up, lowest) {
         floor.observe(up, pose.translation.dot(up) - dist, weight);
     }
+    // A frame's lowest surface farther than FLOOR_HEIGHT_M from the stream's floor is not the
+    // floor: above it, a close look at a sofa; below it, a wrong level plane (a far wall snapped
+    // level). Taken as the floor, the latter put the real floor 0.6–0.9 m above it, classed as
+    // table or cabinet (seed-5 300-frame room, frames 63–90).
     let camera_height = match stream_height {
-        Some(h) if own_height.is_none_or(|d| d <= h - FLOOR_HEIGHT_M) => Some(h),
+        Some(h) if own_height.is_none_or(|d| (d - h).abs() >= FLOOR_HEIGHT_M) => Some(h),
         _ => own_height,
     };
 
@@ -652,21 +667,64 @@ fn reconstruct_with_up(
         }
         let floor_q = -up / stream_h;
         for k in &mut kept {
-            let upright =
-                k.q.try_normalize()
-                    .is_some_and(|n| n.dot(up).abs() < contact::UPRIGHT_DEG.to_radians().sin());
-            if upright {
-                let contacts =
-                    contact::floor_contacts(&k.mask, k.bbox, &floor_mask, &k_grid, floor_q);
-                if let Some(f) = contact::refit_on_floor(k.q, up, &contacts) {
-                    k.contact_normal = f.line.and_then(|l| l.try_normalize());
-                    // A plane held to the wall directions keeps its normal; only its distance
-                    // moves.
-                    k.q = match (k.held, f.line) {
-                        (false, Some(line)) => line,
-                        _ => f.distance_only,
-                    };
+            let Some(tilt) = k.q.try_normalize().map(|n| n.dot(up).abs().asin()) else {
+                continue;
+            };
+            let upright = tilt < contact::UPRIGHT_DEG.to_radians();
+            let slanted = !upright && tilt < (90.0 - LEVEL_DEG).to_radians();
+            if !upright && !slanted {
+                continue;
+            }
+            let contacts = contact::floor_contacts(&k.mask, k.bbox, &floor_mask, &k_grid, floor_q);
+            if slanted {
+                // A slanted region standing on the floor: plane MVS failed on it (a blank or far
+                // wall), and the line it stands on gives its plane, held to the wall directions
+                // where near; taken where its pixels' MVS depth agrees roughly (not an occlusion
+                // edge far behind the region).
+                let Some(line) = contact::upright_plane_on_floor_line(up, &contacts) else {
+                    continue;
+                };
+                let line_n = line.normalize_or_zero();
+                let held_n = manhattan_cam
+                    .and_then(|axis| manhattan::nearest_axis(line_n, up, axis, manhattan_snap));
+                let q = match held_n {
+                    Some(m) => {
+                        let mut along: Vec<f64> = contacts.iter().map(|x| m.dot(*x)).collect();
+                        let mid = along.len() / 2;
+                        let d = *along.select_nth_unstable_by(mid, f64::total_cmp).1;
+                        if d <= 0.0 {
+                            continue;
+                        }
+                        m / d
+                    }
+                    None => line,
+                };
+                let mut residuals = Residuals::default();
+                for y in k.bbox[1]..k.bbox[3] {
+                    for x in k.bbox[0]..k.bbox[2] {
+                        if *k.mask.get(x, y)
+                            && let Some(r) = residual_at(q, x, y)
+                        {
+                            residuals.push(r, reliable_at(x, y));
+                        }
+                    }
                 }
+                if residuals
+                    .median(config.min_reliable_fraction)
+                    .is_some_and(|r| r <= SLANTED_MAX_RESIDUAL)
+                {
+                    k.q = q;
+                    k.held = held_n.is_some();
+                    k.contact_normal = Some(line_n);
+                }
+            } else if let Some(f) = contact::refit_on_floor(k.q, up, &contacts) {
+                k.contact_normal = f.line.and_then(|l| l.try_normalize());
+                // A plane held to the wall directions keeps its normal; only its distance
+                // moves.
+                k.q = match (k.held, f.line) {
+                    (false, Some(line)) => line,
+                    _ => f.distance_only,
+                };
             }
         }
     }
@@ -1130,6 +1188,14 @@ mod tests {
     /// lower image half (a 16 × 12 detector grid, rows 7–11) is one region on a horizontal
     /// surface `height` m above the floor, matched exactly.
     fn level_surface(id: u64, height: f64) -> (PosedFrame, Detections, MvsOutput) {
+        level_surfaces(id, &[(height, 7..12)])
+    }
+
+    /// As [`level_surface`], with one region per `(height, grid rows)`.
+    fn level_surfaces(
+        id: u64,
+        regions: &[(f64, std::ops::Range<u32>)],
+    ) -> (PosedFrame, Detections, MvsOutput) {
         let k = blank_wall_intrinsics();
         let pose = Pose {
             rotation: glam::DMat3::from_cols(DVec3::X, DVec3::NEG_Z, DVec3::Y),
@@ -1137,23 +1203,31 @@ mod tests {
         };
         let frame = PosedFrame::new(id, 0, image::RgbImage::new(64, 48), None, k, pose).unwrap();
         let (gw, gh) = (16, 12);
-        let q = Vec3::new(0.0, 1.0 / (1.5 - height as f32), 0.0); // camera y points down
+        let region_of = |y: u32| regions.iter().position(|(_, rows)| rows.contains(&y));
+        // Camera y points down.
+        let q_of = |h: f64| Vec3::new(0.0, 1.0 / (1.5 - h as f32), 0.0);
         let det = Detections {
             frame_id: id,
             scale: 4,
-            labels: Raster::filled(gw, gh, 0),
-            instances: vec![PlaneInstance {
-                bbox: [0, 28, 64, 48],
-                score: 0.9,
-                mask: Raster::from_fn(gw, gh, |_, y| y >= 7),
-                soft: Raster::filled(gw, gh, 1.0),
-                class: None,
-            }],
+            labels: Raster::from_fn(gw, gh, |_, y| region_of(y).unwrap_or(regions.len()) as u32),
+            instances: regions
+                .iter()
+                .map(|(_, rows)| PlaneInstance {
+                    bbox: [0, rows.start * 4, 64, rows.end * 4],
+                    score: 0.9,
+                    mask: Raster::from_fn(gw, gh, |_, y| rows.contains(&y)),
+                    soft: Raster::from_fn(gw, gh, |_, y| if rows.contains(&y) { 1.0 } else { 0.0 }),
+                    class: None,
+                })
+                .collect(),
         };
         let mvs = MvsOutput {
             frame_id: id,
             work_intrinsics: k.downscaled(4),
-            planes_work: Raster::filled(gw, gh, (-q).to_array()),
+            planes_work: Raster::from_fn(gw, gh, |_, y| {
+                let h = region_of(y).map_or(0.0, |i| regions[i].0);
+                (-q_of(h)).to_array()
+            }),
             confidence_work: Raster::filled(gw, gh, 1.0),
             matchability_work: Raster::filled(gw, gh, 0.4),
             depth: Raster::filled(64, 48, 2.0),
@@ -1189,6 +1263,30 @@ mod tests {
                 stream.reconstruct(&frame, &det, &mvs).planes[0].class,
                 PlaneClass::Floor
             );
+        }
+    }
+
+    /// A wrong level plane below the floor the stream has seen (a far wall snapped level) is not
+    /// the frame's floor: the real floor above it stays floor instead of becoming a table.
+    #[test]
+    fn a_surface_below_the_floor_the_stream_has_seen_does_not_lift_the_floor() {
+        let config = ReconstructConfig {
+            world_up: Some([0.0, 0.0, 1.0]),
+            ..Default::default()
+        };
+        let mut stream = Reconstructor::new(config);
+        for id in 0..3 {
+            let (frame, det, mvs) = level_surface(id, 0.0);
+            stream.reconstruct(&frame, &det, &mvs);
+        }
+        let (frame, det, mvs) = level_surfaces(3, &[(0.0, 7..10), (-0.7, 10..12)]);
+        let rec = stream.reconstruct(&frame, &det, &mvs);
+        assert_eq!(rec.planes.len(), 2);
+        for p in &rec.planes {
+            let dist = 1.0 / p.plane.p.length();
+            let want_dist = if (dist - 1.5).abs() < 1e-3 { 1.5 } else { 2.2 };
+            assert!((dist - want_dist).abs() < 1e-3, "plane at {dist} m");
+            assert_eq!(p.class, PlaneClass::Floor, "plane at {dist} m");
         }
     }
 
