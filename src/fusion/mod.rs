@@ -67,7 +67,11 @@ pub struct FusionConfig {
     /// Observations before a plane is confirmed.
     pub confirm_observations: u32,
     /// … and the cameras that saw it must lie at least this far apart, m: an MVS error repeats
-    /// in neighbouring views of one spot, a real surface stays put as the camera moves.
+    /// in neighbouring views of one spot, a real surface stays put as the camera moves. By
+    /// default 0.5: at 0.6 a seed-3 wall seen in 114 observations (normal standard error 0.2°)
+    /// from cameras 0.60 m apart expired unconfirmed; on four 300-frame rooms map recall
+    /// 0.340 → 0.361 at precision 0.851 either way, while 0.4 confirmed false planes (precision
+    /// 0.705).
     pub confirm_view_span_m: f64,
     /// … or, if less, this fraction of the plane's mean viewing depth (the cameras' parallax
     /// across a near plane): a box top seen from 1.9 m by cameras 0.53 m apart was never
@@ -146,7 +150,7 @@ impl Default for FusionConfig {
             overlap_radius_cells: 2,
             merge_min_cells: 10,
             confirm_observations: 5,
-            confirm_view_span_m: 0.6,
+            confirm_view_span_m: 0.5,
             confirm_parallax: 0.2,
             confirm_slanted_factor: 2.0,
             tentative_ttl_frames: 30,
