@@ -182,12 +182,10 @@ pub fn upright_plane_on_floor_line(up: DVec3, contacts: &[DVec3]) -> Option<DVec
     };
     let m = flat.len();
     let mut best: Vec<DVec2> = Vec::new();
-    for i in 0..LINE_CANDIDATES.min(m) {
+    let tries = LINE_CANDIDATES.min(m);
+    for i in 0..tries {
         // Pairs half the list apart: contacts come in raster order, so these lie far apart.
-        let (a, b) = (
-            flat[i * m / LINE_CANDIDATES.min(m)],
-            flat[(i * m / LINE_CANDIDATES.min(m) + m / 2) % m],
-        );
+        let (a, b) = (flat[i * m / tries], flat[(i * m / tries + m / 2) % m]);
         let Some(dir) = (b - a).try_normalize() else {
             continue;
         };

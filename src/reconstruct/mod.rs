@@ -1236,10 +1236,8 @@ mod tests {
         (frame, det, mvs)
     }
 
-    /// A table top filling the view is the frame's lowest surface; on its own it is taken for the
-    /// floor, after a stream has seen the floor it is a table.
-    #[test]
-    fn a_surface_above_the_floor_the_stream_has_seen_is_not_floor() {
+    /// A z-up stream (and its config) that has seen the floor of [`level_surface`] in frames 0–2.
+    fn stream_that_has_seen_the_floor() -> (Reconstructor, ReconstructConfig) {
         let config = ReconstructConfig {
             world_up: Some([0.0, 0.0, 1.0]),
             ..Default::default()
@@ -1251,6 +1249,14 @@ mod tests {
             assert_eq!(rec.planes.len(), 1);
             assert_eq!(rec.planes[0].class, PlaneClass::Floor);
         }
+        (stream, config)
+    }
+
+    /// A table top filling the view is the frame's lowest surface; on its own it is taken for the
+    /// floor, after a stream has seen the floor it is a table.
+    #[test]
+    fn a_surface_above_the_floor_the_stream_has_seen_is_not_floor() {
+        let (mut stream, config) = stream_that_has_seen_the_floor();
         let (frame, det, mvs) = level_surface(3, 0.75);
         let alone = reconstruct(&frame, &det, &mvs, &config);
         assert_eq!(alone.planes[0].class, PlaneClass::Floor);
@@ -1270,15 +1276,7 @@ mod tests {
     /// the frame's floor: the real floor above it stays floor instead of becoming a table.
     #[test]
     fn a_surface_below_the_floor_the_stream_has_seen_does_not_lift_the_floor() {
-        let config = ReconstructConfig {
-            world_up: Some([0.0, 0.0, 1.0]),
-            ..Default::default()
-        };
-        let mut stream = Reconstructor::new(config);
-        for id in 0..3 {
-            let (frame, det, mvs) = level_surface(id, 0.0);
-            stream.reconstruct(&frame, &det, &mvs);
-        }
+        let (mut stream, _) = stream_that_has_seen_the_floor();
         let (frame, det, mvs) = level_surfaces(3, &[(0.0, 7..10), (-0.7, 10..12)]);
         let rec = stream.reconstruct(&frame, &det, &mvs);
         assert_eq!(rec.planes.len(), 2);
