@@ -80,7 +80,10 @@ pub struct FusionConfig {
     pub confirm_parallax: f64,
     /// A plane that is neither level nor upright (beyond `gravity_snap_deg`, where the world up
     /// is known) needs this many times the observations and the view span: indoors such planes
-    /// are rare, and far-wall MVS errors produce them. 1 turns it off.
+    /// are rare, and far-wall MVS errors produce them. So does an upright plane beyond
+    /// `manhattan_snap_deg` of the wall directions, where they are known (on four 300-frame rooms
+    /// map precision 0.851 → 0.875 at equal recall, 0.760 → 0.833 with observations out to 6 m;
+    /// furniture at odd angles needs the same extra evidence). 1 turns it off.
     pub confirm_slanted_factor: f64,
     /// A tentative plane unseen for this many frames is removed.
     pub tentative_ttl_frames: u64,
@@ -720,13 +723,29 @@ impl PlaneMap {
     }
 
     /// Whether a tentative plane has been seen often enough from cameras far enough apart; a plane
-    /// neither level nor upright (world up known) needs `confirm_slanted_factor` times both.
-    fn has_confirming_evidence(config: &FusionConfig, plane: &GlobalPlane) -> bool {
+    /// neither level nor upright (world up known), or upright but off the wall directions `axis`
+    /// (where known), needs `confirm_slanted_factor` times both.
+    fn has_confirming_evidence(
+        config: &FusionConfig,
+        plane: &GlobalPlane,
+        axis: Option<DVec3>,
+    ) -> bool {
         let snap = config.gravity_snap_deg.to_radians();
+        let n = plane.plane.normal;
         let slanted = snap > 0.0
-            && plane.up.is_some_and(|up| {
-                gravity_hold(plane.plane.normal.dot(up), snap) == GravityHold::Slanted
-            });
+            && plane
+                .up
+                .is_some_and(|up| match gravity_hold(n.dot(up), snap) {
+                    GravityHold::Slanted => true,
+                    // Off the wall directions: a far wall's azimuth spoilt by MVS, more often than
+                    // furniture at an odd angle.
+                    GravityHold::Upright => axis.is_some_and(|a| {
+                        let horizontal = (n - up * n.dot(up)).normalize_or_zero();
+                        let snap = config.manhattan_snap_deg.to_radians();
+                        manhattan::nearest_axis(horizontal, up, a, snap).is_none()
+                    }),
+                    GravityHold::Level => false,
+                });
         let factor = if slanted {
             config.confirm_slanted_factor
         } else {
@@ -868,6 +887,7 @@ impl PlaneMap {
         }
         // Confirmation and update events for what is still present.
         let mut seen: Vec<u64> = Vec::new();
+        let axis = self.manhattan;
         for (id, _, _) in &touched {
             let id = survivor(&merged_into, *id);
             if seen.contains(&id) {
@@ -877,7 +897,7 @@ impl PlaneMap {
             let Some(p) = self.planes.get_mut(&id) else {
                 continue;
             };
-            if !p.confirmed && Self::has_confirming_evidence(&self.config, p) {
+            if !p.confirmed && Self::has_confirming_evidence(&self.config, p, axis) {
                 p.confirmed = true;
                 self.confirmed_len += 1;
                 out.events.push(MapEvent::Added { id });
@@ -1440,6 +1460,30 @@ mod tests {
         );
         // Slanted with the up known: 6 sightings and 0.6 m.
         assert_eq!(confirmed_at(40.0, Some(DVec3::Z)), Some(5));
+    }
+
+    #[test]
+    fn an_upright_plane_off_the_wall_directions_needs_twice_the_evidence() {
+        // Sightings 0.2 m apart (config: 3 sightings, 0.3 m), the world up +z known: the frame of
+        // confirmation of a wall turned `turn_deg` from −y, with the stream's wall direction +x.
+        let confirmed_at = |turn_deg: f64, axis: Option<DVec3>| {
+            let t = turn_deg.to_radians();
+            let normal = DVec3::new(t.sin(), -t.cos(), 0.0);
+            let mut map = PlaneMap::new(config());
+            (0..8u64).find(|&f| {
+                let mut o = rect_obs(f, normal, DVec3::new(0.0, 2.0, 0.0), (3.0, 2.0), 0.0, 2.0);
+                o.up = Some(DVec3::Z);
+                o.wall_axis = axis;
+                map.integrate(&[o])
+                    .events
+                    .iter()
+                    .any(|e| matches!(e, MapEvent::Added { .. }))
+            })
+        };
+        assert_eq!(confirmed_at(5.0, Some(DVec3::X)), Some(2), "near the axes");
+        assert_eq!(confirmed_at(30.0, None), Some(2), "no axes known");
+        // 30° off the nearest wall direction (12° hold): 6 sightings and 0.6 m.
+        assert_eq!(confirmed_at(30.0, Some(DVec3::X)), Some(5));
     }
 
     #[test]

@@ -20,10 +20,13 @@ const HELD_TOLERANCE: f64 = 1e-6;
 #[serde(default, deny_unknown_fields)]
 pub struct ObserveConfig {
     /// Mask pixels farther than this are not used (stereo depth error grows with depth²), m.
-    /// By default 5 (8 measured worse on 300-frame synthetic rooms: planes reaching out of the room).
+    /// By default 6 (8 measured worse on 300-frame synthetic rooms: planes reaching out of the room).
     /// On four such rooms, map precision / recall / F-score 0.851 / 0.361 / 0.660 at 5, 0.687 /
     /// 0.390 / 0.683 at 5.5 and 0.760 / 0.420 / 0.699 at 6 (seed-7 recall 0.18 → 0.41: its walls
-    /// lie at 4.9–6 m; the false planes: a far wall 17° off the wall directions, a wall 9 cm off).
+    /// lie at 4.9–6 m; the false planes: a far wall 17° off the wall directions, a wall 9 cm off);
+    /// with upright planes off the wall directions needing twice the evidence
+    /// (`FusionConfig::confirm_slanted_factor`), 0.875 / 0.361 / 0.665 at 5 and 0.833 / 0.420 /
+    /// 0.714 at 6.
     pub max_depth_m: f64,
     /// Mask pixels whose ray meets the plane at less than this angle are not used (at grazing
     /// incidence a small normal error moves the point far), degrees.
@@ -39,7 +42,7 @@ pub struct ObserveConfig {
 impl Default for ObserveConfig {
     fn default() -> Self {
         Self {
-            max_depth_m: 5.0,
+            max_depth_m: 6.0,
             min_incidence_deg: 12.0,
             min_points: 20,
             support_rel: 0.05,
