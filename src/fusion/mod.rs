@@ -737,8 +737,8 @@ impl PlaneMap {
                 .up
                 .is_some_and(|up| match gravity_hold(n.dot(up), snap) {
                     GravityHold::Slanted => true,
-                    // Off the wall directions: a far wall's azimuth spoilt by MVS, more often than
-                    // furniture at an odd angle.
+                    // Off the wall directions: a far wall whose azimuth MVS spoilt (or furniture
+                    // at an odd angle, which needs the same extra evidence).
                     GravityHold::Upright => axis.is_some_and(|a| {
                         let horizontal = (n - up * n.dot(up)).normalize_or_zero();
                         let snap = config.manhattan_snap_deg.to_radians();

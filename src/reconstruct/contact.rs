@@ -95,9 +95,7 @@ pub fn refit_on_floor(q: DVec3, up: DVec3, contacts: &[DVec3]) -> Option<FloorRe
     if contacts.len() < MIN_POINTS {
         return None;
     }
-    let mut along: Vec<f64> = contacts.iter().map(|x| n.dot(*x)).collect();
-    let mid = along.len() / 2;
-    let median = *along.select_nth_unstable_by(mid, f64::total_cmp).1;
+    let median = median_along(n, contacts)?;
     let near = |d: f64| d > 0.0 && (d / dist - 1.0).abs() < MAX_CHANGE;
     if !near(median) {
         return None;
@@ -105,10 +103,10 @@ pub fn refit_on_floor(q: DVec3, up: DVec3, contacts: &[DVec3]) -> Option<FloorRe
     // Azimuth: coordinates (a along n, b along the plane) of the inliers; their line's normal is
     // n turned by −θ, θ the angle of the major axis from the b axis.
     let e2 = up.cross(n).try_normalize()?;
-    let inliers: Vec<(f64, f64)> = contacts
+    let inliers: Vec<DVec2> = contacts
         .iter()
-        .map(|x| (n.dot(*x), e2.dot(*x)))
-        .filter(|(a, _)| (a - median).abs() < INLIER_BAND * median)
+        .map(|x| DVec2::new(n.dot(*x), e2.dot(*x)))
+        .filter(|p| (p.x - median).abs() < INLIER_BAND * median)
         .collect();
     if (inliers.len() as f64) < MIN_INLIER_FRACTION * contacts.len() as f64 {
         return None;
@@ -124,22 +122,13 @@ pub fn refit_on_floor(q: DVec3, up: DVec3, contacts: &[DVec3]) -> Option<FloorRe
 fn line_plane(
     n: DVec3,
     e2: DVec3,
-    inliers: &[(f64, f64)],
+    inliers: &[DVec2],
     near: &impl Fn(f64) -> bool,
 ) -> Option<DVec3> {
     if inliers.len() < MIN_POINTS {
         return None;
     }
-    let m = inliers.len() as f64;
-    let (ma, mb) = inliers
-        .iter()
-        .fold((0.0, 0.0), |(sa, sb), (a, b)| (sa + a / m, sb + b / m));
-    let (mut saa, mut sbb, mut sab) = (0.0, 0.0, 0.0);
-    for (a, b) in inliers {
-        saa += (a - ma) * (a - ma) / m;
-        sbb += (b - mb) * (b - mb) / m;
-        sab += (a - ma) * (b - mb) / m;
-    }
+    let (DVec2 { x: ma, y: mb }, saa, sbb, sab) = moments_2d(inliers);
     let theta = 0.5 * (2.0 * sab).atan2(sbb - saa);
     if sbb.sqrt() <= MIN_SPREAD_M || theta.abs() >= MAX_TURN_DEG.to_radians() {
         return None;
@@ -212,11 +201,17 @@ pub fn upright_plane_on_floor_line(up: DVec3, contacts: &[DVec3]) -> Option<DVec
     (d.abs() > 1e-6).then(|| n / d)
 }
 
-/// Total-least-squares line through 2D points: its unit normal, centroid and the standard
-/// deviation of the points along it.
-fn tls_line(points: &[DVec2]) -> (DVec2, DVec2, f64) {
+/// The median of the `points`' coordinates along `n`; `None` without points.
+pub fn median_along(n: DVec3, points: &[DVec3]) -> Option<f64> {
+    let mut along: Vec<f64> = points.iter().map(|x| n.dot(*x)).collect();
+    let mid = along.len() / 2;
+    (!along.is_empty()).then(|| *along.select_nth_unstable_by(mid, f64::total_cmp).1)
+}
+
+/// Centroid and (co)variances `saa`, `sbb`, `sab` of non-empty 2D points.
+fn moments_2d(points: &[DVec2]) -> (DVec2, f64, f64, f64) {
     let m = points.len() as f64;
-    let c = points.iter().copied().sum::<DVec2>() / m;
+    let c = points.iter().fold(DVec2::ZERO, |s, p| s + *p / m);
     let (mut saa, mut sbb, mut sab) = (0.0, 0.0, 0.0);
     for p in points {
         let d = *p - c;
@@ -224,6 +219,13 @@ fn tls_line(points: &[DVec2]) -> (DVec2, DVec2, f64) {
         sbb += d.y * d.y / m;
         sab += d.x * d.y / m;
     }
+    (c, saa, sbb, sab)
+}
+
+/// Total-least-squares line through 2D points: its unit normal, centroid and the standard
+/// deviation of the points along it.
+fn tls_line(points: &[DVec2]) -> (DVec2, DVec2, f64) {
+    let (c, saa, sbb, sab) = moments_2d(points);
     // Major axis at angle φ from the first axis; the normal is it turned by 90°.
     let phi = 0.5 * (2.0 * sab).atan2(saa - sbb);
     let dir = DVec2::new(phi.cos(), phi.sin());

@@ -688,15 +688,10 @@ fn reconstruct_with_up(
                 let held_n = manhattan_cam
                     .and_then(|axis| manhattan::nearest_axis(line_n, up, axis, manhattan_snap));
                 let q = match held_n {
-                    Some(m) => {
-                        let mut along: Vec<f64> = contacts.iter().map(|x| m.dot(*x)).collect();
-                        let mid = along.len() / 2;
-                        let d = *along.select_nth_unstable_by(mid, f64::total_cmp).1;
-                        if d <= 0.0 {
-                            continue;
-                        }
-                        m / d
-                    }
+                    Some(m) => match contact::median_along(m, &contacts) {
+                        Some(d) if d > 0.0 => m / d,
+                        _ => continue,
+                    },
                     None => line,
                 };
                 let mut residuals = Residuals::default();
