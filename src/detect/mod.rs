@@ -32,6 +32,56 @@ pub struct PlaneInstance {
 }
 
 impl PlaneInstance {
+    /// The instance of a region with binary `mask` on a grid of `1/scale` of the image, the mask
+    /// lying inside `within` (`[x0, y0, x1, y1)` on the grid, scanned alone): its tight box, its
+    /// soft mask σ (the fraction of each pixel's 3×3 neighbourhood inside the region, so
+    /// σ ≈ 0.5 on the boundary) and a score from its size and compactness (large, compact regions
+    /// are likelier planes; final scores come from reconstruction).
+    pub fn from_mask(mask: Raster<bool>, within: [u32; 4], scale: u32) -> Self {
+        let (w, h) = mask.size();
+        let mut b = [u32::MAX, u32::MAX, 0u32, 0u32];
+        let mut area = 0usize;
+        for y in within[1]..within[3].min(h) {
+            for x in within[0]..within[2].min(w) {
+                if *mask.get(x, y) {
+                    b = [b[0].min(x), b[1].min(y), b[2].max(x + 1), b[3].max(y + 1)];
+                    area += 1;
+                }
+            }
+        }
+        if area == 0 {
+            b = [0; 4];
+        }
+        // Only the box (for σ, the box grown by one pixel) can be non-zero.
+        let mut soft = Raster::filled(w, h, 0.0f32);
+        for y in b[1].saturating_sub(1)..(b[3] + 1).min(h) {
+            for x in b[0].saturating_sub(1)..(b[2] + 1).min(w) {
+                let (mut inside, mut total) = (0u32, 0u32);
+                for dy in -1i32..=1 {
+                    for dx in -1i32..=1 {
+                        let (xx, yy) = (x as i32 + dx, y as i32 + dy);
+                        if xx >= 0 && yy >= 0 && xx < w as i32 && yy < h as i32 {
+                            total += 1;
+                            inside += u32::from(*mask.get(xx as u32, yy as u32));
+                        }
+                    }
+                }
+                *soft.get_mut(x, y) = inside as f32 / total.max(1) as f32;
+            }
+        }
+        let box_area = ((b[2] - b[0]) * (b[3] - b[1])).max(1) as f32;
+        let fill = area as f32 / box_area;
+        let size = (area as f32 / (0.02 * (w * h) as f32)).min(1.0);
+        let s = scale.max(1);
+        Self {
+            bbox: [b[0] * s, b[1] * s, b[2] * s, b[3] * s],
+            score: (0.2 + 0.4 * fill + 0.4 * size).clamp(0.01, 0.99),
+            mask,
+            soft,
+            class: None,
+        }
+    }
+
     /// Pixels in the binary mask.
     pub fn area(&self) -> usize {
         self.mask.as_slice().iter().filter(|m| **m).count()
@@ -137,63 +187,18 @@ impl Detector for RegionDetector {
         let c = self.config;
         let (rgb, w, h) = colour_downsampled(frame, c.scale);
         let (labels, n) = segment::segment(&rgb, w, h, c.k, c.min_size);
-        let (wu, hu) = (w as usize, h as usize);
+        let mut masks: Vec<Raster<bool>> = vec![Raster::filled(w, h, false); n];
         let mut boxes = vec![[u32::MAX, u32::MAX, 0u32, 0u32]; n];
-        let mut areas = vec![0usize; n];
         for (i, &l) in labels.as_slice().iter().enumerate() {
-            let (x, y) = ((i % wu) as u32, (i / wu) as u32);
+            let (x, y) = (i as u32 % w, i as u32 / w);
             let b = &mut boxes[l as usize];
-            b[0] = b[0].min(x);
-            b[1] = b[1].min(y);
-            b[2] = b[2].max(x + 1);
-            b[3] = b[3].max(y + 1);
-            areas[l as usize] += 1;
+            *b = [b[0].min(x), b[1].min(y), b[2].max(x + 1), b[3].max(y + 1)];
+            masks[l as usize].as_mut_slice()[i] = true;
         }
-        let grid = (wu * hu) as f32;
-        let instances = (0..n)
-            .map(|k| {
-                let b = boxes[k];
-                // Only the box (for σ, the box grown by one pixel) can be non-zero.
-                let mut mask = Raster::filled(w, h, false);
-                for y in b[1]..b[3] {
-                    for x in b[0]..b[2] {
-                        *mask.get_mut(x, y) = *labels.get(x, y) == k as u32;
-                    }
-                }
-                let mut soft = Raster::filled(w, h, 0.0f32);
-                for y in b[1].saturating_sub(1)..(b[3] + 1).min(h) {
-                    for x in b[0].saturating_sub(1)..(b[2] + 1).min(w) {
-                        let (mut inside, mut total) = (0u32, 0u32);
-                        for dy in -1i32..=1 {
-                            for dx in -1i32..=1 {
-                                let (xx, yy) = (x as i32 + dx, y as i32 + dy);
-                                if xx >= 0 && yy >= 0 && xx < w as i32 && yy < h as i32 {
-                                    total += 1;
-                                    inside +=
-                                        u32::from(*labels.get(xx as u32, yy as u32) == k as u32);
-                                }
-                            }
-                        }
-                        *soft.get_mut(x, y) = inside as f32 / total.max(1) as f32;
-                    }
-                }
-                let box_area = ((b[2] - b[0]) * (b[3] - b[1])).max(1) as f32;
-                // Large, compact regions are likelier planes; final scores come from reconstruction.
-                let fill = areas[k] as f32 / box_area;
-                let size = (areas[k] as f32 / (0.02 * grid)).min(1.0);
-                PlaneInstance {
-                    bbox: [
-                        b[0] * c.scale,
-                        b[1] * c.scale,
-                        b[2] * c.scale,
-                        b[3] * c.scale,
-                    ],
-                    score: (0.2 + 0.4 * fill + 0.4 * size).clamp(0.01, 0.99),
-                    mask,
-                    soft,
-                    class: None,
-                }
-            })
+        let instances = masks
+            .into_iter()
+            .zip(boxes)
+            .map(|(mask, within)| PlaneInstance::from_mask(mask, within, c.scale))
             .collect();
         Detections {
             frame_id: frame.id,

@@ -22,6 +22,7 @@
 //! pixel-planar depth.
 
 mod contact;
+mod split;
 
 use crate::classes::PlaneClass;
 use crate::detect::{Detections, PlaneInstance};
@@ -369,6 +370,30 @@ fn reconstruct_with_up(
         (s_plane > 0.0 && s_pixel.is_finite()).then(|| ((s_pixel - s_plane) / s_plane).abs() as f32)
     };
 
+    // --- Regions on two planes (faces of one colour) are cut where the planes meet ---
+    let split_det = split::split_two_plane_regions(
+        det,
+        |k| {
+            let inst = &det.instances[k];
+            let (xs, ys) = inst.grid_box(det.scale);
+            let mut points = Vec::new();
+            for y in ys {
+                for x in xs.clone() {
+                    if *inst.mask.get(x, y) && *inst.soft.get(x, y) > 0.5 && reliable_at(x, y) {
+                        let r = ray(x, y);
+                        let s = f64::from(q_at(x, y).dot(r.as_vec3()));
+                        if s.is_finite() && s > 0.0 {
+                            points.push(split::RayPoint { x, y, r, s });
+                        }
+                    }
+                }
+            }
+            points
+        },
+        ray,
+    );
+    let det = split_det.as_ref().unwrap_or(det);
+
     // --- Soft pooling per candidate region ---
     let mut cands: Vec<Candidate> = det.instances.iter().map(|_| Candidate::empty()).collect();
     for (k, inst) in det.instances.iter().enumerate() {
@@ -521,7 +546,6 @@ fn reconstruct_with_up(
     // --- Planarity, area, score, class ---
     let pose = frame.world_from_cam;
     let up_cam: Option<DVec3> = world_up.map(|u| pose.rotation.transpose() * u);
-    let mut rejected_nonplanar = 0;
     let manhattan_snap = f64::from(config.manhattan_snap_deg).to_radians();
     let manhattan_cam = match world_up {
         Some(up) if config.manhattan_snap_deg > 0.0 && config.gravity_snap_deg > 0.0 => {
@@ -529,18 +553,6 @@ fn reconstruct_with_up(
         }
         _ => None,
     };
-    struct Kept {
-        q: DVec3,
-        /// Held to the stream's wall directions.
-        held: bool,
-        /// The normal of its floor-contact line, where that was long enough to give one.
-        contact_normal: Option<DVec3>,
-        mask: Raster<bool>,
-        residual: f32,
-        area: usize,
-        colour: DVec3,
-        bbox: [u32; 4],
-    }
     let mut kept: Vec<Kept> = Vec::new();
     for (i, c) in cands.iter().enumerate() {
         if union_find_root(&mut parent, i) != i || c.members.is_empty() || c.s <= 0.0 {
@@ -608,11 +620,8 @@ fn reconstruct_with_up(
         let Some(residual) = residuals.median(config.min_reliable_fraction) else {
             continue;
         };
-        if residual > config.planarity_gate {
-            rejected_nonplanar += 1;
-            continue;
-        }
         kept.push(Kept {
+            planar: residual <= config.planarity_gate,
             q,
             held: held.is_some(),
             contact_normal: None,
@@ -634,7 +643,7 @@ fn reconstruct_with_up(
     };
     let lowest = kept
         .iter()
-        .filter(|k| k.area as f64 > 0.03 * n_grid as f64)
+        .filter(|k| k.planar && k.area as f64 > 0.03 * n_grid as f64)
         .filter_map(|k| Some((horizontal_below(k.q)?, k.area as f64 / n_grid as f64)))
         .max_by(|a, b| a.0.total_cmp(&b.0));
     let own_height = lowest.map(|(dist, _)| dist);
@@ -658,7 +667,7 @@ fn reconstruct_with_up(
         (up_cam, camera_height, stream_height.filter(|h| *h > 0.0))
     {
         let mut floor_mask = Raster::filled(gw, gh, false);
-        for k in &kept {
+        for k in kept.iter().filter(|k| k.planar) {
             if horizontal_below(k.q).is_some_and(|d| cam_h - d < FLOOR_HEIGHT_M) {
                 for (f, m) in floor_mask.as_mut_slice().iter_mut().zip(k.mask.as_slice()) {
                     *f |= *m;
@@ -667,20 +676,21 @@ fn reconstruct_with_up(
         }
         let floor_q = -up / stream_h;
         for k in &mut kept {
-            let Some(tilt) = k.q.try_normalize().map(|n| n.dot(up).abs().asin()) else {
+            // Clamped: a plane snapped level has |n·up| a rounding error above 1.
+            let Some(tilt) = k.q.try_normalize().map(|n| n.dot(up).abs().min(1.0).asin()) else {
                 continue;
             };
-            let upright = tilt < contact::UPRIGHT_DEG.to_radians();
-            let slanted = !upright && tilt < (90.0 - LEVEL_DEG).to_radians();
-            if !upright && !slanted {
+            // Not level: a non-planar region is treated as a slanted one (its MVS depth failed).
+            let upright = k.planar && tilt < contact::UPRIGHT_DEG.to_radians();
+            if !upright && tilt >= (90.0 - LEVEL_DEG).to_radians() {
                 continue;
             }
             let contacts = contact::floor_contacts(&k.mask, k.bbox, &floor_mask, &k_grid, floor_q);
-            if slanted {
-                // A slanted region standing on the floor: plane MVS failed on it (a blank or far
-                // wall), and the line it stands on gives its plane, held to the wall directions
-                // where near; taken where its pixels' MVS depth agrees roughly (not an occlusion
-                // edge far behind the region).
+            if !upright {
+                // A slanted or non-planar region standing on the floor: plane MVS failed on it (a
+                // blank or far wall), and the line it stands on gives its plane, held to the wall
+                // directions where near; taken where its pixels' MVS depth agrees roughly (not an
+                // occlusion edge far behind the region).
                 let Some(line) = contact::upright_plane_on_floor_line(up, &contacts) else {
                     continue;
                 };
@@ -711,6 +721,7 @@ fn reconstruct_with_up(
                     k.q = q;
                     k.held = held_n.is_some();
                     k.contact_normal = Some(line_n);
+                    k.planar = true;
                 }
             } else if let Some(f) = contact::refit_on_floor(k.q, up, &contacts) {
                 k.contact_normal = f.line.and_then(|l| l.try_normalize());
@@ -723,6 +734,10 @@ fn reconstruct_with_up(
             }
         }
     }
+
+    let before = kept.len();
+    kept.retain(|k| k.planar);
+    let rejected_nonplanar = before - kept.len();
 
     // Upright planes vote for the stream's wall directions with the normals of their floor-contact
     // lines, one vote each: the pooled normals of blank walls are biased by degrees, and a held
@@ -820,6 +835,22 @@ fn reconstruct_with_up(
     }
 }
 
+/// A region kept for a plane, while its plane is being settled.
+struct Kept {
+    /// Its pixels fit its plane (the planarity gate); a region that does not is kept only
+    /// where it stands on the floor along a line (see below).
+    planar: bool,
+    q: DVec3,
+    /// Held to the stream's wall directions.
+    held: bool,
+    /// The normal of its floor-contact line, where that was long enough to give one.
+    contact_normal: Option<DVec3>,
+    mask: Raster<bool>,
+    residual: f32,
+    area: usize,
+    colour: DVec3,
+    bbox: [u32; 4],
+}
 /// Image-area fraction at which a reconstructed plane is as likely right as wrong, and how steeply
 /// the odds grow with area: `odds = (area / SCORE_HALF_AREA)^SCORE_AREA_EXPONENT`. Fitted by
 /// logistic regression (Newton) to 2 805 planes of four synthetic rooms (seeds 1, 3, 5, 7; 100
@@ -1008,6 +1039,22 @@ mod tests {
         assert_eq!(*d.get(7, 0), 7.0, "outside every mask: pixel-planar depth");
     }
 
+    /// Detections of one region covering the whole `gw × gh` grid (of 1/4 of the image).
+    fn whole_grid_region(gw: u32, gh: u32) -> Detections {
+        Detections {
+            frame_id: 0,
+            scale: 4,
+            labels: Raster::filled(gw, gh, 0),
+            instances: vec![PlaneInstance {
+                bbox: [0, 0, gw * 4, gh * 4],
+                score: 0.9,
+                mask: Raster::filled(gw, gh, true),
+                soft: Raster::filled(gw, gh, 1.0),
+                class: None,
+            }],
+        }
+    }
+
     /// One region over a 16×12 grid whose border ring (2 px) matched the true plane and whose
     /// textureless interior carried in a far fronto-parallel plane, as MVS does on a blank wall.
     fn blank_wall(min_matchability: f32) -> (Vec3, Reconstruction) {
@@ -1018,18 +1065,7 @@ mod tests {
         let truth = Vec3::new(0.1, 0.0, 0.5); // q: a wall at 2 m, turned ~11° about the up axis
         let far = Vec3::new(0.0, 0.0, 1.0 / 6.0);
         let border = |x: u32, y: u32| x < 2 || y < 2 || x >= gw - 2 || y >= gh - 2;
-        let det = Detections {
-            frame_id: 0,
-            scale: 4,
-            labels: Raster::filled(gw, gh, 0),
-            instances: vec![PlaneInstance {
-                bbox: [0, 0, 64, 48],
-                score: 0.9,
-                mask: Raster::filled(gw, gh, true),
-                soft: Raster::filled(gw, gh, 1.0),
-                class: None,
-            }],
-        };
+        let det = whole_grid_region(gw, gh);
         let mvs = MvsOutput {
             frame_id: 0,
             work_intrinsics: k.downscaled(4),
@@ -1280,6 +1316,142 @@ mod tests {
             let want_dist = if (dist - 1.5).abs() < 1e-3 { 1.5 } else { 2.2 };
             assert!((dist - want_dist).abs() < 1e-3, "plane at {dist} m");
             assert_eq!(p.class, PlaneClass::Floor, "plane at {dist} m");
+        }
+    }
+
+    /// A blank wall 3 m ahead whose MVS inverse depths scatter ±15 % (too far from any plane for
+    /// the planarity gate), standing on a matched floor: on its own it is rejected as non-planar;
+    /// in a stream that has seen the floor it takes the upright plane of its floor line.
+    #[test]
+    fn a_non_planar_region_standing_on_the_floor_takes_the_plane_of_its_floor_line() {
+        let (mut stream, config) = stream_that_has_seen_the_floor();
+        let k = Intrinsics::new(120.0, 120.0, 127.5, 95.5, 256, 192).unwrap();
+        let pose = Pose {
+            rotation: glam::DMat3::from_cols(DVec3::X, DVec3::NEG_Z, DVec3::Y),
+            translation: DVec3::new(0.0, 0.0, 1.5),
+        };
+        let frame = PosedFrame::new(3, 0, image::RgbImage::new(256, 192), None, k, pose).unwrap();
+        let (gw, gh) = (64u32, 48u32);
+        // Grid rows from 39 on are floor: the boundary ray at row 38.5 is 15 grid pixels below
+        // the centre row 23.5 (grid focal length 30), so it meets the floor 1.5·30/15 = 3 m away.
+        let wall_rows = 0..39u32;
+        let wall = Vec3::new(0.0, 0.0, 1.0 / 3.0);
+        let floor = Vec3::new(0.0, 1.0 / 1.5, 0.0);
+        let instance = |rows: std::ops::Range<u32>| PlaneInstance {
+            bbox: [0, rows.start * 4, 256, rows.end * 4],
+            score: 0.9,
+            mask: Raster::from_fn(gw, gh, |_, y| rows.contains(&y)),
+            soft: Raster::from_fn(gw, gh, |_, y| if rows.contains(&y) { 1.0 } else { 0.0 }),
+            class: None,
+        };
+        let det = Detections {
+            frame_id: 3,
+            scale: 4,
+            labels: Raster::from_fn(gw, gh, |_, y| u32::from(!wall_rows.contains(&y))),
+            instances: vec![instance(wall_rows.clone()), instance(39..48)],
+        };
+        let mvs = MvsOutput {
+            frame_id: 3,
+            work_intrinsics: k.downscaled(4),
+            planes_work: Raster::from_fn(gw, gh, |x, y| {
+                let q = if wall_rows.contains(&y) {
+                    wall * if (x * 7 + y * 3) % 4 < 2 { 1.15 } else { 0.85 }
+                } else {
+                    floor
+                };
+                (-q).to_array()
+            }),
+            confidence_work: Raster::filled(gw, gh, 1.0),
+            matchability_work: Raster::filled(gw, gh, 0.4),
+            depth: Raster::filled(256, 192, 2.0),
+            timings: Default::default(),
+        };
+        let alone = reconstruct(&frame, &det, &mvs, &config);
+        assert_eq!(alone.planes.len(), 1, "only the floor");
+        assert_eq!(alone.rejected_nonplanar, 1);
+        let rec = stream.reconstruct(&frame, &det, &mvs);
+        assert_eq!(rec.rejected_nonplanar, 0);
+        let upright: Vec<&ReconstructedPlane> = rec
+            .planes
+            .iter()
+            .filter(|p| p.class == PlaneClass::Wall)
+            .collect();
+        assert_eq!(
+            upright.len(),
+            1,
+            "{:?}",
+            rec.planes.iter().map(|p| p.class).collect::<Vec<_>>()
+        );
+        let q = -upright[0].plane.p;
+        let angle = q.angle_between(wall.as_dvec3()).to_degrees();
+        assert!(angle < 0.5, "normal off by {angle}°");
+        assert!(
+            (1.0 / q.length() - 3.0).abs() < 0.05,
+            "{} m",
+            1.0 / q.length()
+        );
+    }
+
+    /// One detector region over two faces of a box corner 2 m away (turned ±45°, meeting in the
+    /// image between columns 19 and 20 of a 40 × 40 grid), matched with 0.5 % noise: reconstructed
+    /// as two planes, one per face, each mask on its own face.
+    #[test]
+    fn a_region_over_two_faces_of_a_box_is_cut_into_its_faces() {
+        let k = Intrinsics::new(400.0, 400.0, 79.5, 79.5, 160, 160).unwrap();
+        let frame = PosedFrame::new(
+            0,
+            0,
+            image::RgbImage::new(160, 160),
+            None,
+            k,
+            Pose::IDENTITY,
+        )
+        .unwrap();
+        let (gw, gh) = (40u32, 40u32);
+        let work = k.downscaled(4);
+        let c = std::f32::consts::FRAC_1_SQRT_2;
+        let left = Vec3::new(-c, 0.0, c) / (2.0 * c);
+        let right = Vec3::new(c, 0.0, c) / (2.0 * c);
+        // The faces meet where left·r = right·r, i.e. in the column of ray x = 0.
+        let edge = work.cx;
+        let face = |x: u32| if f64::from(x) < edge { left } else { right };
+        let det = whole_grid_region(gw, gh);
+        let mvs = MvsOutput {
+            frame_id: 0,
+            work_intrinsics: work,
+            planes_work: Raster::from_fn(gw, gh, |x, y| {
+                let wobble = if (x * 7 + y * 13) % 5 < 2 {
+                    1.005
+                } else {
+                    0.995
+                };
+                (-face(x) * wobble).to_array()
+            }),
+            confidence_work: Raster::filled(gw, gh, 1.0),
+            matchability_work: Raster::filled(gw, gh, 0.4),
+            depth: Raster::filled(160, 160, 2.0),
+            timings: Default::default(),
+        };
+        let rec = reconstruct(&frame, &det, &mvs, &ReconstructConfig::default());
+        assert_eq!(rec.planes.len(), 2, "one plane per face");
+        for p in &rec.planes {
+            let q = (-p.plane.p).as_vec3();
+            let on_left = q.x < 0.0;
+            let truth = if on_left { left } else { right };
+            let angle = q.angle_between(truth).to_degrees();
+            assert!(angle < 1.0, "face normal off by {angle}°");
+            // Its mask lies on its own face.
+            let (mut inside, mut total) = (0, 0);
+            for y in 0..gh {
+                for x in 0..gw {
+                    if *p.mask.get(x, y) {
+                        total += 1;
+                        inside += usize::from((f64::from(x) < edge) == on_left);
+                    }
+                }
+            }
+            assert_eq!(inside, total, "{inside} of {total} pixels on its face");
+            assert!(total >= 19 * 40, "{total} pixels");
         }
     }
 

@@ -1,0 +1,353 @@
+//! Candidate regions that lie on two planes, split along the line where the planes meet.
+//!
+//! The detector sees colour alone, and the faces of a box or a sofa (one material, shaded alike)
+//! come out as one region. Pooled into one plane, such a region fits neither face (its plane is
+//! some 45° off both) and yet passes the planarity gate, since the depths of a convex corner stay
+//! within a few percent of one plane. Plane MVS depth tells the faces apart: a region whose
+//! reliable pixels fit two planes clearly better than one is cut along the image line where the
+//! two planes meet (`(q_a − q_b)ᵀr = 0`), which for two faces of a solid is their common edge.
+
+use crate::detect::{Detections, PlaneInstance};
+use crate::raster::Raster;
+use glam::{DMat3, DVec3};
+
+/// A point of a region: the pixel's ray `r` (`K⁻¹x̃`) and its MVS inverse depth `s`, so that a
+/// plane `q` (`qᵀX = 1`) through it has `qᵀr = s`.
+#[derive(Debug, Clone, Copy)]
+pub struct RayPoint {
+    /// Grid pixel.
+    pub x: u32,
+    /// Grid pixel row.
+    pub y: u32,
+    /// `K⁻¹ (x, y, 1)` on the grid.
+    pub r: DVec3,
+    /// Inverse depth.
+    pub s: f64,
+}
+
+/// Regions whose one-plane median residual is below this are left whole (MVS noise on a flat
+/// surface is 1–2 %).
+const MIN_ONE_PLANE_RESIDUAL: f64 = 0.015;
+/// A point is an inlier of a plane within this relative inverse-depth residual.
+const INLIER_RESIDUAL: f64 = 0.015;
+/// The split is kept only where the residual median over the two planes is at most this fraction
+/// of the one-plane median.
+const MAX_RESIDUAL_RATIO: f64 = 0.5;
+/// Smallest angle between the two planes' normals, degrees: two visible faces of a box meet at
+/// 90°, and their MVS planes were measured 53–95° apart on the seed-5 room; at 25°, large blank
+/// walls whose MVS depth bends were cut in two (37–48° apart on the seed-3 room).
+const MIN_DIHEDRAL_DEG: f64 = 50.0;
+/// Each side keeps at least this fraction of the region's points and of its pixels.
+const MIN_SIDE_FRACTION: f64 = 0.15;
+/// At least this fraction of each plane's inliers must lie on its side of the cut.
+const MIN_SIDE_AGREEMENT: f64 = 0.8;
+/// Fewest reliable points for a split to be tried.
+const MIN_POINTS: usize = 60;
+/// Random minimal samples per plane.
+const SAMPLES: usize = 48;
+
+/// Relative inverse-depth residual of a point to the plane `q`, `None` where the plane is behind
+/// the camera there.
+fn residual(q: DVec3, p: &RayPoint) -> Option<f64> {
+    let s_plane = q.dot(p.r);
+    (s_plane > 0.0).then(|| ((p.s - s_plane) / s_plane).abs())
+}
+
+/// The least-squares plane `qᵀr = s` through the points.
+fn fit(points: &[&RayPoint]) -> Option<DVec3> {
+    let mut ata = DMat3::ZERO;
+    let mut atb = DVec3::ZERO;
+    for p in points {
+        ata += DMat3::from_cols(p.r * p.r.x, p.r * p.r.y, p.r * p.r.z);
+        atb += p.r * p.s;
+    }
+    if ata.determinant().abs() < 1e-18 {
+        return None;
+    }
+    let q = ata.inverse() * atb;
+    q.is_finite().then_some(q)
+}
+
+fn median(mut v: Vec<f64>) -> Option<f64> {
+    if v.is_empty() {
+        return None;
+    }
+    let mid = v.len() / 2;
+    Some(*v.select_nth_unstable_by(mid, f64::total_cmp).1)
+}
+
+/// A small deterministic generator (xorshift64*), so that a frame always splits the same way.
+struct Rng(u64);
+
+impl Rng {
+    fn below(&mut self, n: usize) -> usize {
+        self.0 ^= self.0 >> 12;
+        self.0 ^= self.0 << 25;
+        self.0 ^= self.0 >> 27;
+        (self.0.wrapping_mul(0x2545_f491_4f6c_dd1d) >> 33) as usize % n.max(1)
+    }
+}
+
+/// The plane with the most inliers among `SAMPLES` planes through three random points, refitted to
+/// its inliers; `None` where no sample gives a plane.
+fn best_plane(points: &[&RayPoint], rng: &mut Rng) -> Option<DVec3> {
+    let inliers = |q: DVec3| -> Vec<&RayPoint> {
+        points
+            .iter()
+            .copied()
+            .filter(|p| residual(q, p).is_some_and(|r| r < INLIER_RESIDUAL))
+            .collect()
+    };
+    let mut best: Option<(usize, DVec3)> = None;
+    for _ in 0..SAMPLES {
+        let sample = [0; 3].map(|_| points[rng.below(points.len())]);
+        let Some(q) = fit(&sample) else { continue };
+        let n = points
+            .iter()
+            .filter(|p| residual(q, p).is_some_and(|r| r < INLIER_RESIDUAL))
+            .count();
+        if best.is_none_or(|(m, _)| n > m) {
+            best = Some((n, q));
+        }
+    }
+    let (_, q) = best?;
+    let refit = fit(&inliers(q))?;
+    fit(&inliers(refit)).or(Some(refit))
+}
+
+/// The two planes of a region and the cut between them: a pixel with ray `r` lies on plane `a`'s
+/// side where `(a − b)ᵀr` has the sign `a_side`.
+#[derive(Debug, Clone, Copy)]
+pub struct TwoPlanes {
+    /// First plane (`qᵀX = 1`).
+    pub a: DVec3,
+    /// Second plane.
+    pub b: DVec3,
+    /// The sign of `(a − b)ᵀr` on `a`'s side.
+    pub a_side: f64,
+}
+
+impl TwoPlanes {
+    /// Whether the pixel with ray `r` lies on `a`'s side of the cut.
+    pub fn on_a(&self, r: DVec3) -> bool {
+        (self.a - self.b).dot(r) * self.a_side > 0.0
+    }
+}
+
+/// The two planes of a region's reliable `points` where they fit clearly better than one (see the
+/// constants), `None` otherwise. `rays` gives the ray of each of the region's pixels (reliable or
+/// not), so that both sides of the cut keep enough of the region.
+pub fn two_planes(points: &[RayPoint], rays: impl Iterator<Item = DVec3>) -> Option<TwoPlanes> {
+    if points.len() < MIN_POINTS {
+        return None;
+    }
+    let all: Vec<&RayPoint> = points.iter().collect();
+    let one = fit(&all)?;
+    let one_residual = median(all.iter().filter_map(|p| residual(one, p)).collect())?;
+    if one_residual < MIN_ONE_PLANE_RESIDUAL {
+        return None;
+    }
+    // Seeded by the region's first point: deterministic, and different regions sample differently.
+    let mut rng =
+        Rng(0x9e37_79b9_7f4a_7c15 ^ (u64::from(points[0].x) << 32 | u64::from(points[0].y)));
+    let a = best_plane(&all, &mut rng)?;
+    let rest: Vec<&RayPoint> = all
+        .iter()
+        .copied()
+        .filter(|p| residual(a, p).is_none_or(|r| r >= INLIER_RESIDUAL))
+        .collect();
+    if (rest.len() as f64) < MIN_SIDE_FRACTION * all.len() as f64 {
+        return None;
+    }
+    let b = best_plane(&rest, &mut rng)?;
+    let (na, nb) = (a.try_normalize()?, b.try_normalize()?);
+    if na.dot(nb) > MIN_DIHEDRAL_DEG.to_radians().cos() {
+        return None;
+    }
+    // Which side of the cut each plane's inliers lie on.
+    let side = |q: DVec3| -> (usize, usize) {
+        all.iter()
+            .filter(|p| residual(q, p).is_some_and(|r| r < INLIER_RESIDUAL))
+            .fold((0, 0), |(pos, neg), p| {
+                if (a - b).dot(p.r) > 0.0 {
+                    (pos + 1, neg)
+                } else {
+                    (pos, neg + 1)
+                }
+            })
+    };
+    let ((a_pos, a_neg), (b_pos, b_neg)) = (side(a), side(b));
+    let a_side = if a_pos >= a_neg { 1.0 } else { -1.0 };
+    let agree = |on: usize, off: usize| on as f64 >= MIN_SIDE_AGREEMENT * (on + off).max(1) as f64;
+    let (a_on, a_off, b_on, b_off) = if a_side > 0.0 {
+        (a_pos, a_neg, b_neg, b_pos)
+    } else {
+        (a_neg, a_pos, b_pos, b_neg)
+    };
+    if !agree(a_on, a_off) || !agree(b_on, b_off) {
+        return None;
+    }
+    let split = TwoPlanes { a, b, a_side };
+    // Both sides keep enough of the points and of the pixels.
+    let a_points = all.iter().filter(|p| split.on_a(p.r)).count();
+    let (a_pixels, pixels) = rays.fold((0usize, 0usize), |(on, n), r| {
+        (on + usize::from(split.on_a(r)), n + 1)
+    });
+    let balanced = |on: usize, n: usize| {
+        let f = on as f64 / n.max(1) as f64;
+        (MIN_SIDE_FRACTION..=1.0 - MIN_SIDE_FRACTION).contains(&f)
+    };
+    if !balanced(a_points, all.len()) || !balanced(a_pixels, pixels) {
+        return None;
+    }
+    let two_residual = median(
+        all.iter()
+            .filter_map(|p| residual(if split.on_a(p.r) { a } else { b }, p))
+            .collect(),
+    )?;
+    (two_residual <= MAX_RESIDUAL_RATIO * one_residual).then_some(split)
+}
+
+/// The detections with every region that lies on two planes cut in two (the new halves appended
+/// to the instances, the labels updated), `None` where nothing was cut. `points(k)` gives the
+/// reliable points of instance `k`, `ray(x, y)` the ray of a grid pixel.
+pub fn split_two_plane_regions(
+    det: &Detections,
+    points: impl Fn(usize) -> Vec<RayPoint>,
+    ray: impl Fn(u32, u32) -> DVec3,
+) -> Option<Detections> {
+    let mut cuts: Vec<(usize, TwoPlanes)> = Vec::new();
+    for (k, inst) in det.instances.iter().enumerate() {
+        let (xs, ys) = inst.grid_box(det.scale);
+        let rays = ys.flat_map(|y| {
+            let xs = xs.clone();
+            let ray = &ray;
+            xs.filter(move |&x| *inst.mask.get(x, y))
+                .map(move |x| ray(x, y))
+        });
+        if let Some(split) = two_planes(&points(k), rays) {
+            cuts.push((k, split));
+        }
+    }
+    if cuts.is_empty() {
+        return None;
+    }
+    let mut out = det.clone();
+    for (k, split) in cuts {
+        let inst = &det.instances[k];
+        let (w, h) = inst.mask.size();
+        let (xs, ys) = inst.grid_box(det.scale);
+        let within = [xs.start, ys.start, xs.end, ys.end];
+        let mut a = Raster::filled(w, h, false);
+        let mut b = Raster::filled(w, h, false);
+        for y in ys {
+            for x in xs.clone() {
+                if *inst.mask.get(x, y) {
+                    let half = if split.on_a(ray(x, y)) {
+                        &mut a
+                    } else {
+                        &mut b
+                    };
+                    *half.get_mut(x, y) = true;
+                }
+            }
+        }
+        let new_label = out.instances.len() as u32;
+        for (l, m) in out.labels.as_mut_slice().iter_mut().zip(b.as_slice()) {
+            if *m {
+                *l = new_label;
+            }
+        }
+        out.instances[k] = PlaneInstance::from_mask(a, within, det.scale);
+        out.instances
+            .push(PlaneInstance::from_mask(b, within, det.scale));
+    }
+    Some(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Points of a 40×40-pixel region (grid focal length 100, centre (20, 20)) on two planes that
+    /// meet in the column x = 20: the two faces of a box corner 2 m away, turned ±45°.
+    fn corner(noise: f64) -> (Vec<RayPoint>, DVec3, DVec3) {
+        // Normals (±sin 45°, 0, −cos 45°) towards the camera; both planes pass through (0, 0, 2).
+        let c = std::f64::consts::FRAC_1_SQRT_2;
+        let left = DVec3::new(-c, 0.0, c) / (2.0 * c);
+        let right = DVec3::new(c, 0.0, c) / (2.0 * c);
+        let mut points = Vec::new();
+        for y in 0..40u32 {
+            for x in 0..40u32 {
+                let r = DVec3::new(
+                    (f64::from(x) - 20.0) / 100.0,
+                    (f64::from(y) - 20.0) / 100.0,
+                    1.0,
+                );
+                let q = if x < 20 { left } else { right };
+                // A deterministic ± noise pattern.
+                let wobble = if (x * 7 + y * 13) % 5 < 2 {
+                    noise
+                } else {
+                    -noise
+                };
+                points.push(RayPoint {
+                    x,
+                    y,
+                    r,
+                    s: q.dot(r) * (1.0 + wobble),
+                });
+            }
+        }
+        (points, left, right)
+    }
+
+    #[test]
+    fn a_box_corner_is_cut_along_the_edge_where_its_faces_meet() {
+        let (points, left, right) = corner(0.005);
+        let rays = points.iter().map(|p| p.r);
+        let split = two_planes(&points, rays).expect("two planes");
+        let (a, b) = if split.a.x < 0.0 {
+            (split.a, split.b)
+        } else {
+            (split.b, split.a)
+        };
+        assert!(a.angle_between(left).to_degrees() < 0.5);
+        assert!(b.angle_between(right).to_degrees() < 0.5);
+        // Every pixel lands on its own face's side (column 20 is the edge itself).
+        for p in points.iter().filter(|p| p.x != 20) {
+            let on_left = split.on_a(p.r) == (split.a.x < 0.0);
+            assert_eq!(on_left, p.x < 20, "pixel ({}, {})", p.x, p.y);
+        }
+    }
+
+    #[test]
+    fn one_noisy_plane_is_not_cut() {
+        let (mut points, left, _) = corner(0.0);
+        // All on the left face's plane, with 3 % noise.
+        for p in &mut points {
+            let wobble = if (p.x * 7 + p.y * 13) % 5 < 2 {
+                0.03
+            } else {
+                -0.03
+            };
+            p.s = left.dot(p.r) * (1.0 + wobble);
+        }
+        let rays = points.iter().map(|p| p.r);
+        assert!(two_planes(&points, rays).is_none());
+    }
+
+    #[test]
+    fn nearly_coplanar_faces_are_not_cut() {
+        // Two faces 10° apart: below the smallest dihedral angle.
+        let (mut points, _, _) = corner(0.0);
+        let t = 5f64.to_radians();
+        let left = DVec3::new(-t.sin(), 0.0, t.cos()) / (2.0 * t.cos());
+        let right = DVec3::new(t.sin(), 0.0, t.cos()) / (2.0 * t.cos());
+        for p in &mut points {
+            p.s = if p.x < 20 { left } else { right }.dot(p.r);
+        }
+        let rays = points.iter().map(|p| p.r);
+        assert!(two_planes(&points, rays).is_none());
+    }
+}
