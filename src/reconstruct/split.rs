@@ -15,7 +15,7 @@ use glam::{DMat3, DVec3};
 /// plane `q` (`qᵀX = 1`) through it has `qᵀr = s`.
 #[derive(Debug, Clone, Copy)]
 pub struct RayPoint {
-    /// Grid pixel.
+    /// Grid pixel column.
     pub x: u32,
     /// Grid pixel row.
     pub y: u32,
@@ -25,8 +25,8 @@ pub struct RayPoint {
     pub s: f64,
 }
 
-/// Regions whose one-plane median residual is below this are left whole (MVS noise on a flat
-/// surface is 1–2 %).
+/// Regions whose one-plane median residual (relative, in inverse depth) is below this are left
+/// whole. This and the inlier band below are first choices, not tuned.
 const MIN_ONE_PLANE_RESIDUAL: f64 = 0.015;
 /// A point is an inlier of a plane within this relative inverse-depth residual.
 const INLIER_RESIDUAL: f64 = 0.015;
