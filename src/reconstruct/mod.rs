@@ -15,8 +15,10 @@
 //! non-planar. Gravity and the stream constrain the planes further: normals near level or upright
 //! are snapped to it, upright planes near the stream's wall directions are held to them, and
 //! upright planes that stand on the floor take their distance (and, where the contact is long,
-//! their azimuth) from where they meet the stream's floor (`contact`), and slanted regions that
-//! stand on it (plane MVS failing on a blank or far wall) the upright plane of that contact line.
+//! their azimuth) from where they meet the stream's floor (`contact`), and slanted or non-planar
+//! regions that stand on it (plane MVS failing on a blank or far wall) the upright plane of that
+//! contact line. Before pooling, regions whose MVS depth fits two planes far better than one (two
+//! faces of a box, one colour to the detector) are cut where the planes meet (`split`).
 //! Stitching: where instance
 //! masks overlap the nearest positive plane depth wins; pixels outside every mask keep the
 //! pixel-planar depth.
