@@ -36,8 +36,9 @@ const INLIER_RESIDUAL: f64 = 0.015;
 /// of the one-plane median.
 const MAX_RESIDUAL_RATIO: f64 = 0.5;
 /// Smallest angle between the two planes' normals, degrees: two visible faces of a box meet at
-/// 90°, and their MVS planes were measured 53–95° apart on the seed-5 room; at 25°, large blank
-/// walls whose MVS depth bends were cut in two (37–48° apart on the seed-3 room).
+/// 90°, and 18 of the 19 cuts made at a 25° minimum on the seed-5 room (100 frames) were 53–132°
+/// apart; at 25°, large blank walls whose MVS depth bends were cut in two (37–48° apart on the
+/// seed-3 room).
 const MIN_DIHEDRAL_DEG: f64 = 50.0;
 /// Each side keeps at least this fraction of the region's points and of its pixels.
 const MIN_SIDE_FRACTION: f64 = 0.15;
