@@ -37,8 +37,8 @@ const INLIER_RESIDUAL: f64 = 0.015;
 const MAX_RESIDUAL_RATIO: f64 = 0.5;
 /// Smallest angle between the two planes' normals, degrees: two visible faces of a box meet at
 /// 90°, and 18 of the 19 cuts made at a 25° minimum on the seed-5 room (100 frames) were 53–132°
-/// apart; at 25°, large blank walls whose MVS depth bends were cut in two (37–48° apart on the
-/// seed-3 room).
+/// apart, while four on the seed-3 room were 37–48° apart, one of them (frame 104) a large blank
+/// wall whose MVS depth bends, cut in two.
 const MIN_DIHEDRAL_DEG: f64 = 50.0;
 /// Each side keeps at least this fraction of the region's points and of its pixels.
 const MIN_SIDE_FRACTION: f64 = 0.15;
