@@ -341,15 +341,23 @@ mod tests {
     }
 
     #[test]
-    fn nearly_coplanar_faces_are_not_cut() {
-        // Two faces 10° apart: below the smallest dihedral angle.
+    fn faces_closer_than_the_smallest_angle_are_not_cut() {
+        // Two faces 40° apart (below the 50° minimum), bent enough that one plane fits them worse
+        // than the residual floor: it is the angle that refuses the cut.
         let (mut points, _, _) = corner(0.0);
-        let t = 5f64.to_radians();
+        let t = 20f64.to_radians();
         let left = DVec3::new(-t.sin(), 0.0, t.cos()) / (2.0 * t.cos());
         let right = DVec3::new(t.sin(), 0.0, t.cos()) / (2.0 * t.cos());
         for p in &mut points {
             p.s = if p.x < 20 { left } else { right }.dot(p.r);
         }
+        let all: Vec<&RayPoint> = points.iter().collect();
+        let one = fit(&all).expect("one plane");
+        let one_residual = median(all.iter().filter_map(|p| residual(one, p)).collect());
+        assert!(
+            one_residual.is_some_and(|r| r > MIN_ONE_PLANE_RESIDUAL),
+            "{one_residual:?}"
+        );
         let rays = points.iter().map(|p| p.r);
         assert!(two_planes(&points, rays).is_none());
     }
