@@ -203,9 +203,7 @@ pub fn upright_plane_on_floor_line(up: DVec3, contacts: &[DVec3]) -> Option<DVec
 
 /// The median of the `points`' coordinates along `n`; `None` without points.
 pub fn median_along(n: DVec3, points: &[DVec3]) -> Option<f64> {
-    let mut along: Vec<f64> = points.iter().map(|x| n.dot(*x)).collect();
-    let mid = along.len() / 2;
-    (!along.is_empty()).then(|| *along.select_nth_unstable_by(mid, f64::total_cmp).1)
+    super::median(points.iter().map(|x| n.dot(*x)).collect())
 }
 
 /// Centroid and (co)variances `saa`, `sbb`, `sab` of non-empty 2D points.

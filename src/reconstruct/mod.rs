@@ -177,14 +177,70 @@ pub struct Reconstruction {
     pub wall_axis: Option<DVec3>,
 }
 
+/// Normal equations `Σ w r rᵀ q = Σ w s r` of the weighted least-squares plane `qᵀr = s` through
+/// pixels' rays `r` and inverse depths `s` (mergeable by addition).
+#[derive(Debug, Clone, Copy)]
+struct PlaneFit {
+    ata: glam::DMat3,
+    atb: DVec3,
+}
+
+impl PlaneFit {
+    const EMPTY: Self = Self {
+        ata: glam::DMat3::ZERO,
+        atb: DVec3::ZERO,
+    };
+
+    /// Adds a pixel with ray `r` and inverse depth `s`, weighing `w`.
+    fn add(&mut self, r: DVec3, s: f64, w: f64) {
+        self.ata += glam::DMat3::from_cols(r * r.x, r * r.y, r * r.z) * w;
+        self.atb += r * (s * w);
+    }
+
+    /// Both pixel sets together.
+    fn merged(self, other: Self) -> Self {
+        Self {
+            ata: self.ata + other.ata,
+            atb: self.atb + other.atb,
+        }
+    }
+
+    /// The plane `q`, `None` where the pixels are degenerate.
+    fn solve(&self) -> Option<DVec3> {
+        if self.ata.determinant().abs() <= 1e-18 {
+            return None;
+        }
+        let q = self.ata.inverse() * self.atb;
+        q.is_finite().then_some(q)
+    }
+
+    /// The plane with its normal held to the unit `normal`: q = λ·normal minimising
+    /// Σ w (qᵀr − s)², λ = normalᵀ atb / normalᵀ ata normal; `None` where that is not in front.
+    fn along(&self, normal: DVec3) -> Option<DVec3> {
+        let lambda = normal.dot(self.atb) / normal.dot(self.ata * normal);
+        (lambda.is_finite() && lambda > 0.0).then(|| normal * lambda)
+    }
+}
+
+/// Relative inverse-depth residual `|s − qᵀr| / qᵀr` of a pixel with ray `r` and inverse depth
+/// `s` to the plane `q`, where the plane lies in front of the camera there and `s` is finite.
+fn relative_residual(q: DVec3, r: DVec3, s: f64) -> Option<f64> {
+    let s_plane = q.dot(r);
+    (s_plane > 0.0 && s.is_finite()).then(|| ((s - s_plane) / s_plane).abs())
+}
+
+/// The median of `values` (the upper one of an even count), `None` without any.
+fn median(mut values: Vec<f64>) -> Option<f64> {
+    let mid = values.len() / 2;
+    (!values.is_empty()).then(|| *values.select_nth_unstable_by(mid, f64::total_cmp).1)
+}
+
 struct Candidate {
     /// Σ σ q and Σ σ over σ > 0.5 (the reference's mean pooling, the fallback).
     sq: DVec3,
     s: f64,
-    /// Σ σ r rᵀ and Σ σ s r over σ > 0.5: normal equations of the σ-weighted least-squares plane
-    /// through the pixels' inverse depths (mergeable by addition).
-    ata: glam::DMat3,
-    atb: DVec3,
+    /// The σ-weighted least-squares plane through the inverse depths of the pixels with σ > 0.5.
+    fit: PlaneFit,
     colour: DVec3,
     colour_n: f64,
     centroid: DVec3,
@@ -196,8 +252,7 @@ impl Candidate {
         Self {
             sq: DVec3::ZERO,
             s: 0.0,
-            ata: glam::DMat3::ZERO,
-            atb: DVec3::ZERO,
+            fit: PlaneFit::EMPTY,
             colour: DVec3::ZERO,
             colour_n: 0.0,
             centroid: DVec3::ZERO,
@@ -208,14 +263,9 @@ impl Candidate {
     /// The pooled plane `q` (`qᵀX = 1`): σ-weighted least squares of `qᵀr = s` over the pixels'
     /// inverse depths, falling back to the σ-weighted mean of q when the pixels are degenerate.
     fn q(&self) -> DVec3 {
-        let mean = self.sq / self.s.max(1e-12);
-        if self.ata.determinant().abs() > 1e-18 {
-            let q = self.ata.inverse() * self.atb;
-            if q.is_finite() {
-                return q;
-            }
-        }
-        mean
+        self.fit
+            .solve()
+            .unwrap_or_else(|| self.sq / self.s.max(1e-12))
     }
 
     /// The pooled plane with its normal snapped to gravity: to ±up when within `snap` of it
@@ -235,21 +285,13 @@ impl Candidate {
         } else {
             return q;
         };
-        self.q_along(target).unwrap_or(q)
-    }
-
-    /// The pooled plane with its normal held to the unit `normal`: q = λ·normal minimising
-    /// Σ σ (qᵀr − s)², λ = normalᵀ atb / normalᵀ ata normal; `None` where that is not in front.
-    fn q_along(&self, normal: DVec3) -> Option<DVec3> {
-        let lambda = normal.dot(self.atb) / normal.dot(self.ata * normal);
-        (lambda.is_finite() && lambda > 0.0).then(|| normal * lambda)
+        self.fit.along(target).unwrap_or(q)
     }
 
     fn absorb(&mut self, other: Candidate) {
         self.sq += other.sq;
         self.s += other.s;
-        self.ata += other.ata;
-        self.atb += other.atb;
+        self.fit = self.fit.merged(other.fit);
         self.colour += other.colour;
         self.colour_n += other.colour_n;
         self.centroid += other.centroid;
@@ -367,9 +409,7 @@ fn reconstruct_with_up(
     // of the camera there.
     let residual_at = |q: DVec3, x: u32, y: u32| -> Option<f32> {
         let r = ray(x, y);
-        let s_plane = q.dot(r);
-        let s_pixel = f64::from(q_at(x, y).dot(r.as_vec3()));
-        (s_plane > 0.0 && s_pixel.is_finite()).then(|| ((s_pixel - s_plane) / s_plane).abs() as f32)
+        relative_residual(q, r, f64::from(q_at(x, y).dot(r.as_vec3()))).map(|res| res as f32)
     };
 
     // --- Regions on two planes (faces of one colour) are cut where the planes meet ---
@@ -427,8 +467,7 @@ fn reconstruct_with_up(
                     if q.is_finite() && s_pixel > 0.0 {
                         c.sq += q * sigma;
                         c.s += sigma;
-                        c.ata += glam::DMat3::from_cols(r * r.x, r * r.y, r * r.z) * sigma;
-                        c.atb += r * (s_pixel * sigma);
+                        c.fit.add(r, s_pixel, sigma);
                     }
                 }
             }
@@ -509,8 +548,7 @@ fn reconstruct_with_up(
                 let union = Candidate {
                     sq: ca.sq + cb.sq,
                     s: ca.s + cb.s,
-                    ata: ca.ata + cb.ata,
-                    atb: ca.atb + cb.atb,
+                    fit: ca.fit.merged(cb.fit),
                     ..Candidate::empty()
                 };
                 if cos <= cos_gate || colour >= f64::from(config.merge_colour) {
@@ -588,7 +626,7 @@ fn reconstruct_with_up(
             (Some(up), Some(axis)) => fitted
                 .try_normalize()
                 .and_then(|n| manhattan::nearest_axis(n, up, axis, manhattan_snap))
-                .and_then(|m| c.q_along(m)),
+                .and_then(|m| c.fit.along(m)),
             _ => None,
         };
         let q = held.unwrap_or(fitted);

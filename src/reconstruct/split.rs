@@ -7,9 +7,10 @@
 //! reliable pixels fit two planes clearly better than one is cut along the image line where the
 //! two planes meet (`(q_a − q_b)ᵀr = 0`), which for two faces of a solid is their common edge.
 
+use super::{PlaneFit, median, relative_residual};
 use crate::detect::{Detections, PlaneInstance};
 use crate::raster::Raster;
-use glam::{DMat3, DVec3};
+use glam::DVec3;
 
 /// A point of a region: the pixel's ray `r` (`K⁻¹x̃`) and its MVS inverse depth `s`, so that a
 /// plane `q` (`qᵀX = 1`) through it has `qᵀr = s`.
@@ -52,31 +53,21 @@ const SAMPLES: usize = 48;
 /// Relative inverse-depth residual of a point to the plane `q`, `None` where the plane is behind
 /// the camera there.
 fn residual(q: DVec3, p: &RayPoint) -> Option<f64> {
-    let s_plane = q.dot(p.r);
-    (s_plane > 0.0).then(|| ((p.s - s_plane) / s_plane).abs())
+    relative_residual(q, p.r, p.s)
+}
+
+/// Whether a point lies on the plane `q` (within [`INLIER_RESIDUAL`]).
+fn is_inlier(q: DVec3, p: &RayPoint) -> bool {
+    residual(q, p).is_some_and(|r| r < INLIER_RESIDUAL)
 }
 
 /// The least-squares plane `qᵀr = s` through the points.
 fn fit(points: &[&RayPoint]) -> Option<DVec3> {
-    let mut ata = DMat3::ZERO;
-    let mut atb = DVec3::ZERO;
+    let mut fit = PlaneFit::EMPTY;
     for p in points {
-        ata += DMat3::from_cols(p.r * p.r.x, p.r * p.r.y, p.r * p.r.z);
-        atb += p.r * p.s;
+        fit.add(p.r, p.s, 1.0);
     }
-    if ata.determinant().abs() < 1e-18 {
-        return None;
-    }
-    let q = ata.inverse() * atb;
-    q.is_finite().then_some(q)
-}
-
-fn median(mut v: Vec<f64>) -> Option<f64> {
-    if v.is_empty() {
-        return None;
-    }
-    let mid = v.len() / 2;
-    Some(*v.select_nth_unstable_by(mid, f64::total_cmp).1)
+    fit.solve()
 }
 
 /// A small deterministic generator (xorshift64*), so that a frame always splits the same way.
@@ -95,20 +86,13 @@ impl Rng {
 /// its inliers; `None` where no sample gives a plane.
 fn best_plane(points: &[&RayPoint], rng: &mut Rng) -> Option<DVec3> {
     let inliers = |q: DVec3| -> Vec<&RayPoint> {
-        points
-            .iter()
-            .copied()
-            .filter(|p| residual(q, p).is_some_and(|r| r < INLIER_RESIDUAL))
-            .collect()
+        points.iter().copied().filter(|p| is_inlier(q, p)).collect()
     };
     let mut best: Option<(usize, DVec3)> = None;
     for _ in 0..SAMPLES {
         let sample = [0; 3].map(|_| points[rng.below(points.len())]);
         let Some(q) = fit(&sample) else { continue };
-        let n = points
-            .iter()
-            .filter(|p| residual(q, p).is_some_and(|r| r < INLIER_RESIDUAL))
-            .count();
+        let n = points.iter().filter(|p| is_inlier(q, p)).count();
         if best.is_none_or(|(m, _)| n > m) {
             best = Some((n, q));
         }
@@ -154,11 +138,7 @@ pub fn two_planes(points: &[RayPoint], rays: impl Iterator<Item = DVec3>) -> Opt
     let mut rng =
         Rng(0x9e37_79b9_7f4a_7c15 ^ (u64::from(points[0].x) << 32 | u64::from(points[0].y)));
     let a = best_plane(&all, &mut rng)?;
-    let rest: Vec<&RayPoint> = all
-        .iter()
-        .copied()
-        .filter(|p| residual(a, p).is_none_or(|r| r >= INLIER_RESIDUAL))
-        .collect();
+    let rest: Vec<&RayPoint> = all.iter().copied().filter(|p| !is_inlier(a, p)).collect();
     if (rest.len() as f64) < MIN_SIDE_FRACTION * all.len() as f64 {
         return None;
     }
@@ -167,30 +147,32 @@ pub fn two_planes(points: &[RayPoint], rays: impl Iterator<Item = DVec3>) -> Opt
     if na.dot(nb) > MIN_DIHEDRAL_DEG.to_radians().cos() {
         return None;
     }
-    // Which side of the cut each plane's inliers lie on.
-    let side = |q: DVec3| -> (usize, usize) {
-        all.iter()
-            .filter(|p| residual(q, p).is_some_and(|r| r < INLIER_RESIDUAL))
-            .fold((0, 0), |(pos, neg), p| {
-                if (a - b).dot(p.r) > 0.0 {
-                    (pos + 1, neg)
-                } else {
-                    (pos, neg + 1)
-                }
-            })
-    };
-    let ((a_pos, a_neg), (b_pos, b_neg)) = (side(a), side(b));
-    let a_side = if a_pos >= a_neg { 1.0 } else { -1.0 };
-    let agree = |on: usize, off: usize| on as f64 >= MIN_SIDE_AGREEMENT * (on + off).max(1) as f64;
-    let (a_on, a_off, b_on, b_off) = if a_side > 0.0 {
-        (a_pos, a_neg, b_neg, b_pos)
+    // `a`'s side of the cut is where most of its inliers lie; most of each plane's inliers must
+    // lie on its own side.
+    let (a_positive, a_inliers) = all
+        .iter()
+        .filter(|p| is_inlier(a, p))
+        .fold((0, 0), |(pos, n), p| {
+            (pos + usize::from((a - b).dot(p.r) > 0.0), n + 1)
+        });
+    let a_side = if 2 * a_positive >= a_inliers {
+        1.0
     } else {
-        (a_neg, a_pos, b_pos, b_neg)
+        -1.0
     };
-    if !agree(a_on, a_off) || !agree(b_on, b_off) {
+    let split = TwoPlanes { a, b, a_side };
+    let on_own_side = |q: DVec3, side_a: bool| {
+        let (on, n) = all
+            .iter()
+            .filter(|p| is_inlier(q, p))
+            .fold((0, 0), |(on, n), p| {
+                (on + usize::from(split.on_a(p.r) == side_a), n + 1)
+            });
+        on as f64 >= MIN_SIDE_AGREEMENT * n.max(1) as f64
+    };
+    if !on_own_side(a, true) || !on_own_side(b, false) {
         return None;
     }
-    let split = TwoPlanes { a, b, a_side };
     // Both sides keep enough of the points and of the pixels.
     let a_points = all.iter().filter(|p| split.on_a(p.r)).count();
     let (a_pixels, pixels) = rays.fold((0usize, 0usize), |(on, n), r| {
