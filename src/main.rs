@@ -531,6 +531,35 @@ fn run(cli: Cli) -> Result<ExitCode> {
                         "map surface      chamfer {:.3} m (accuracy {:.3}, completeness {:.3})  F-score@5cm {:.3}",
                         m.chamfer_m, m.accuracy_m, m.completeness_m, m.fscore
                     );
+                    for g in m
+                        .planes
+                        .iter()
+                        .filter(|g| g.in_recall && g.matched.is_none())
+                    {
+                        let nearest = match &g.nearest {
+                            Some(n) => format!(
+                                "nearest map plane {} ({}, {} sightings) {:.2} m off, {:.1}° apart",
+                                n.map_id,
+                                if n.confirmed {
+                                    "confirmed"
+                                } else {
+                                    "tentative"
+                                },
+                                n.observations,
+                                n.offset_m,
+                                n.angle_deg
+                            ),
+                            None => "no map plane over it within the angle gate".to_string(),
+                        };
+                        println!(
+                            "map missed       GT {} {} {:.2} m² (seen {:.2} m² in {} frames): {nearest}",
+                            g.id,
+                            g.class.name(),
+                            g.area_m2,
+                            g.observed_m2,
+                            g.frames_seen
+                        );
+                    }
                 }
                 if let Some(t) = report.fuse_ms {
                     println!("fusion           {t:.2} ms per frame");

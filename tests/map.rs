@@ -33,4 +33,21 @@ fn a_300_frame_room_fuses_into_accurate_planes() {
     assert!(m.normal_err_deg < 2.0, "{m:?}");
     assert!(m.offset_err_m < 0.035, "{m:?}");
     assert!(m.fscore > 0.35, "{m:?}");
+    // The per-plane outcomes add up to the totals, and a miss says why.
+    let in_recall: Vec<_> = m.planes.iter().filter(|g| g.in_recall).collect();
+    assert_eq!(in_recall.len(), m.gt_planes);
+    assert_eq!(
+        in_recall.iter().filter(|g| g.matched.is_some()).count(),
+        m.gt_matched
+    );
+    for g in &m.planes {
+        if let Some(b) = &g.matched {
+            assert!(b.confirmed && b.angle_deg < 10.0 && b.offset_m < 0.05 && b.iou > 0.0);
+            assert!(g.nearest.is_none());
+        }
+        // A confirmed plane over a missed GT plane within the angle gate is too far off.
+        if let Some(n) = g.nearest.filter(|n| n.confirmed) {
+            assert!(g.matched.is_none() && n.offset_m >= 0.05, "{g:?}");
+        }
+    }
 }

@@ -14,7 +14,11 @@
 //!   points → fused; chamfer is their mean, F-score the harmonic mean of the two fractions under 5 cm.
 //!   A GT point is observed when some evaluated frame sees it unoccluded (its GT instance label at
 //!   the projected pixel is its plane and the GT depth agrees within 3 %).
+//! - **Per GT plane** (`planes`): its match, or, for a miss, the nearest plane left in the map
+//!   (tentative ones included), so a miss reads as never confirmed, fused too far off, or nothing
+//!   there at all.
 
+use crate::classes::PlaneClass;
 use crate::dataset::recording::GtPlane;
 use crate::frame::PosedFrame;
 use crate::fusion::{PlaneBasis, PlaneMap, Shape};
@@ -40,8 +44,50 @@ const SEEN_MIN_PIXELS: usize = 300;
 /// Distances are capped here (a fused plane with no GT anywhere near is off by "a lot", not ∞).
 const DISTANCE_CAP_M: f64 = 1.0;
 
-/// The `"map"` object of the eval report.
+/// How one GT plane fared in the map: its best match, or else the map plane (tentative ones
+/// included) that came nearest, so that a miss reads as "never confirmed", "fused 9 cm off" or
+/// "nothing there".
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct GtPlaneOutcome {
+    /// GT plane id (as in the instance maps).
+    pub id: u16,
+    /// Its class.
+    pub class: PlaneClass,
+    /// Polygon area, m².
+    pub area_m2: f64,
+    /// Area that some evaluated frame saw unoccluded, m².
+    pub observed_m2: f64,
+    /// Evaluated frames in which it covered enough pixels to count as seen.
+    pub frames_seen: usize,
+    /// Whether it counts in recall (large enough, seen often enough).
+    pub in_recall: bool,
+    /// Its best confirmed match.
+    pub matched: Option<PlaneMatch>,
+    /// Where unmatched: of the planes still in the map at the end (confirmed or tentative; expired
+    /// and removed ones are gone), the one within the angle gate over its polygon with the
+    /// smallest offset.
+    pub nearest: Option<PlaneMatch>,
+}
+
+/// A map plane against one GT plane.
 #[derive(Debug, Clone, Copy, Serialize, PartialEq)]
+pub struct PlaneMatch {
+    /// Map plane id.
+    pub map_id: u64,
+    /// Whether it is confirmed (tentative planes are not in the published map).
+    pub confirmed: bool,
+    /// Its sightings.
+    pub observations: u32,
+    /// Normal angle, degrees.
+    pub angle_deg: f64,
+    /// Mean distance of its cells over the GT polygon to the GT plane, m.
+    pub offset_m: f64,
+    /// Polygon IoU.
+    pub iou: f64,
+}
+
+/// The `"map"` object of the eval report.
+#[derive(Debug, Clone, Serialize, PartialEq)]
 pub struct MapReport {
     /// Matched fused planes / fused planes.
     pub precision: f64,
@@ -69,6 +115,8 @@ pub struct MapReport {
     pub gt_planes: usize,
     /// Of those, matched.
     pub gt_matched: usize,
+    /// Every GT plane with a polygon, in id order.
+    pub planes: Vec<GtPlaneOutcome>,
 }
 
 struct GtSampled {
@@ -241,9 +289,37 @@ impl PointGrid {
 /// A confirmed fused plane as the metrics see it: its plane, its occupied region and that
 /// region's area (used for every pair).
 struct Fused {
+    id: u64,
+    confirmed: bool,
+    observations: u32,
     plane: crate::geometry::WorldPlane,
     shape: Shape,
     area_m2: f64,
+}
+
+impl Fused {
+    fn of(p: &crate::fusion::GlobalPlane, config: &crate::fusion::FusionConfig) -> Self {
+        let shape = p.shape(config);
+        Self {
+            id: p.id,
+            confirmed: p.confirmed,
+            observations: p.observations,
+            plane: p.plane,
+            area_m2: shape.area_m2(),
+            shape,
+        }
+    }
+
+    fn matched(&self, s: &PairScore) -> PlaneMatch {
+        PlaneMatch {
+            map_id: self.id,
+            confirmed: self.confirmed,
+            observations: self.observations,
+            angle_deg: s.angle_deg,
+            offset_m: s.offset_m,
+            iou: s.iou,
+        }
+    }
 }
 
 struct PairScore {
@@ -253,7 +329,14 @@ struct PairScore {
     iou_observed: f64,
 }
 
+/// The pair's score where it matches (normal, overlap and offset within the gates).
 fn score_pair(g: &GtSampled, f: &Fused) -> Option<PairScore> {
+    score_pair_within(g, f, MATCH_OFFSET_M)
+}
+
+/// The pair's score where the normals are within the match gate, the extents overlap and the
+/// offset is below `max_offset_m`.
+fn score_pair_within(g: &GtSampled, f: &Fused, max_offset_m: f64) -> Option<PairScore> {
     let angle_deg = g
         .normal
         .dot(f.plane.normal)
@@ -299,7 +382,7 @@ fn score_pair(g: &GtSampled, f: &Fused) -> Option<PairScore> {
         return None;
     }
     let offset_m = sum / n as f64;
-    if offset_m >= MATCH_OFFSET_M {
+    if offset_m >= max_offset_m {
         return None;
     }
     let iou = inter_m2 / (g.area_m2 + f.area_m2 - inter_m2).max(1e-12);
@@ -317,33 +400,49 @@ fn score_pair(g: &GtSampled, f: &Fused) -> Option<PairScore> {
 /// Scores the confirmed planes of `map` against the ground truth.
 pub fn evaluate_map(gt: &MapGroundTruth, map: &PlaneMap) -> MapReport {
     let config = map.config();
-    let fused: Vec<Fused> = map
-        .confirmed()
-        .map(|p| {
-            let shape = p.shape(config);
-            Fused {
-                plane: p.plane,
-                area_m2: shape.area_m2(),
-                shape,
-            }
-        })
+    let fused: Vec<Fused> = map.confirmed().map(|p| Fused::of(p, config)).collect();
+    let tentative: Vec<Fused> = map
+        .planes()
+        .filter(|p| !p.confirmed)
+        .map(|p| Fused::of(p, config))
         .collect();
+    let mut outcomes = Vec::with_capacity(gt.planes.len());
     let mut fused_matched = vec![false; fused.len()];
     let (mut gt_planes, mut gt_matched) = (0usize, 0usize);
     let (mut angle, mut offset, mut iou, mut iou_obs) = (0.0, 0.0, 0.0, 0.0);
     for g in &gt.planes {
         let in_recall = g.area_m2 > RECALL_MIN_AREA_M2 && g.frames_seen >= RECALL_MIN_FRAMES;
         gt_planes += usize::from(in_recall);
-        let mut best: Option<PairScore> = None;
+        let mut best: Option<(PairScore, usize)> = None;
         for (j, f) in fused.iter().enumerate() {
             if let Some(s) = score_pair(g, f) {
                 fused_matched[j] = true;
-                if best.as_ref().is_none_or(|b| s.iou > b.iou) {
-                    best = Some(s);
+                if best.as_ref().is_none_or(|(b, _)| s.iou > b.iou) {
+                    best = Some((s, j));
                 }
             }
         }
-        if let (true, Some(b)) = (in_recall, best) {
+        let matched = best.as_ref().map(|(b, j)| fused[*j].matched(b));
+        let nearest = if matched.is_some() {
+            None
+        } else {
+            fused
+                .iter()
+                .chain(&tentative)
+                .filter_map(|f| Some(f.matched(&score_pair_within(g, f, f64::INFINITY)?)))
+                .min_by(|a, b| a.offset_m.total_cmp(&b.offset_m))
+        };
+        outcomes.push(GtPlaneOutcome {
+            id: g.plane.id,
+            class: g.plane.class,
+            area_m2: g.area_m2,
+            observed_m2: g.observed.iter().filter(|o| **o).count() as f64 * GT_STEP_M * GT_STEP_M,
+            frames_seen: g.frames_seen,
+            in_recall,
+            matched,
+            nearest,
+        });
+        if let (true, Some((b, _))) = (in_recall, best) {
             gt_matched += 1;
             angle += b.angle_deg;
             offset += b.offset_m;
@@ -351,6 +450,7 @@ pub fn evaluate_map(gt: &MapGroundTruth, map: &PlaneMap) -> MapReport {
             iou_obs += b.iou_observed;
         }
     }
+    outcomes.sort_by_key(|o| o.id);
     // Chamfer / F-score.
     let mut fused_points = Vec::new();
     for f in &fused {
@@ -421,5 +521,6 @@ pub fn evaluate_map(gt: &MapGroundTruth, map: &PlaneMap) -> MapReport {
         fused_planes: fused.len(),
         gt_planes,
         gt_matched,
+        planes: outcomes,
     }
 }
