@@ -502,6 +502,25 @@ fn run(cli: Cli) -> Result<ExitCode> {
                         ap.ap_0_2, ap.ap_0_4, ap.ap_0_6, ap.ap_0_9, ap.ap
                     );
                 }
+                if let Some(per_gt) = &report.plane_gt {
+                    // The GT planes that lose the most image detections at 0.2 m.
+                    let mut worst: Vec<_> = per_gt.iter().collect();
+                    let lost = |g: &planemvs::eval::GtPlaneDetection| {
+                        g.images as f64 * (1.0 - g.found_0_2)
+                    };
+                    worst.sort_by(|a, b| lost(b).total_cmp(&lost(a)));
+                    for g in worst.iter().take(5).filter(|g| lost(g) > 0.0) {
+                        println!(
+                            "most missed      GT {} {}: found in {:.0} % of {} images ({:.0} % within 0.2 m), {:.0} px",
+                            g.id,
+                            g.class.map_or("?", |c| c.name()),
+                            100.0 * g.found,
+                            g.images,
+                            100.0 * g.found_0_2,
+                            g.mean_pixels
+                        );
+                    }
+                }
                 if let (Some(m), Some(per)) = (report.semantic_map, &report.semantic_per_class) {
                     let classes: Vec<String> = per
                         .iter()

@@ -157,4 +157,15 @@ fn eval_stage_map_reports_the_map_object_on_the_bundled_synthetic_room() {
         "{m}"
     );
     assert!(v["plane_ap"].is_object() && v["depth_final"].is_object());
+    // Per GT plane: how often it was found, as shares of the images it appears in.
+    let per_gt = v["plane_gt"].as_array().expect("per-GT-plane detections");
+    assert!(!per_gt.is_empty(), "{v}");
+    for g in per_gt {
+        let (found, within) = (
+            g["found"].as_f64().unwrap(),
+            g["found_0_2"].as_f64().unwrap(),
+        );
+        assert!((0.0..=1.0).contains(&found) && within <= found, "{g}");
+        assert!(g["images"].as_u64().unwrap() >= 1, "{g}");
+    }
 }

@@ -17,7 +17,10 @@ mod segmentation;
 mod semantic;
 
 pub use depth::{DepthAccumulator, DepthMetrics, depth_metrics};
-pub use planes::{AP_DEPTH_THRESHOLDS_M, PlaneAp, PlaneApAccumulator, plane_ap_image};
+pub use planes::{
+    AP_DEPTH_THRESHOLDS_M, GtDetection, GtDetectionAccumulator, GtPlaneDetection, PlaneAp,
+    PlaneApAccumulator, plane_ap_and_detections, plane_ap_image,
+};
 pub use segmentation::{SegMetrics, SegmentationAccumulator, segmentation_metrics};
 pub use semantic::SemanticMapAccumulator;
 

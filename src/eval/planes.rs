@@ -15,7 +15,47 @@ pub fn plane_ap_image(
     preds: &[EvalPrediction],
     pred_depth: &[f32],
 ) -> Option<[f64; 5]> {
+    plane_ap_and_detections(gt, preds, pred_depth).0
+}
+
+/// One GT plane in one image: whether some prediction covers it (IoU > 0.5, the AP's criterion)
+/// and whether one of those also has its mean depth error below 0.2 m.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GtDetection {
+    /// GT plane id.
+    pub id: u16,
+    /// Its pixels in the image.
+    pub pixels: f64,
+    /// Covered by a prediction with IoU > 0.5.
+    pub found: bool,
+    /// … whose mean depth error is also below 0.2 m.
+    pub found_0_2: bool,
+}
+
+/// [`plane_ap_image`] and, from the same pairing, each GT plane's [`GtDetection`].
+pub fn plane_ap_and_detections(
+    gt: &EvalGroundTruth,
+    preds: &[EvalPrediction],
+    pred_depth: &[f32],
+) -> (Option<[f64; 5]>, Vec<GtDetection>) {
     let stats = PairStats::new(gt, preds, Some(pred_depth));
+    let n_gt = stats.gt_ids.len();
+    let n_pred = stats.n_pred();
+    let detections = (0..n_gt)
+        .map(|i| {
+            let covering = || (0..n_pred).filter(|&j| stats.iou(i, j) > 0.5);
+            GtDetection {
+                id: stats.gt_ids[i],
+                pixels: stats.gt_full[i],
+                found: covering().next().is_some(),
+                found_0_2: covering().any(|j| stats.depth_error(i, j) < AP_DEPTH_THRESHOLDS_M[0]),
+            }
+        })
+        .collect();
+    (plane_ap_of(&stats), detections)
+}
+
+fn plane_ap_of(stats: &PairStats) -> Option<[f64; 5]> {
     let n_gt = stats.gt_ids.len();
     if n_gt == 0 {
         return None;
@@ -102,6 +142,61 @@ impl PlaneApAccumulator {
     }
 }
 
+/// How often each GT plane was detected over the evaluated images.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct GtPlaneDetection {
+    /// GT plane id.
+    pub id: u16,
+    /// Its class, where the sequence names one.
+    pub class: Option<crate::classes::PlaneClass>,
+    /// Images it appears in.
+    pub images: usize,
+    /// Its mean pixels per image.
+    pub mean_pixels: f64,
+    /// Share of those images where a prediction covered it (IoU > 0.5).
+    pub found: f64,
+    /// … with the mean depth error also below 0.2 m.
+    pub found_0_2: f64,
+}
+
+/// Accumulates [`GtDetection`]s per GT plane.
+#[derive(Debug, Clone, Default)]
+pub struct GtDetectionAccumulator {
+    /// By id: (images, pixels, found, found at 0.2 m).
+    per_id: std::collections::BTreeMap<u16, (usize, f64, usize, usize)>,
+}
+
+impl GtDetectionAccumulator {
+    /// Adds one image's detections.
+    pub fn add(&mut self, detections: &[GtDetection]) {
+        for d in detections {
+            let e = self.per_id.entry(d.id).or_default();
+            e.0 += 1;
+            e.1 += d.pixels;
+            e.2 += usize::from(d.found);
+            e.3 += usize::from(d.found_0_2);
+        }
+    }
+
+    /// One entry per GT plane seen, in id order; `class_of` names the classes.
+    pub fn result(&self, class_of: &[(u16, crate::classes::PlaneClass)]) -> Vec<GtPlaneDetection> {
+        self.per_id
+            .iter()
+            .map(|(&id, &(images, pixels, found, found_0_2))| {
+                let n = images.max(1) as f64;
+                GtPlaneDetection {
+                    id,
+                    class: class_of.iter().find(|(g, _)| *g == id).map(|(_, c)| *c),
+                    images,
+                    mean_pixels: pixels / n,
+                    found: found as f64 / n,
+                    found_0_2: found_0_2 as f64 / n,
+                }
+            })
+            .collect()
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -141,6 +236,68 @@ mod tests {
         )
         .unwrap();
         assert_eq!(ap, [1.0; 5]);
+    }
+
+    #[test]
+    fn each_gt_plane_is_reported_found_and_within_depth_and_accumulated() {
+        // Left plane: exact mask but 0.5 m off; right plane: a mask of one column (IoU 0.5, not
+        // above it).
+        let (labels, depth, left, _) = scene();
+        let pd: Vec<f32> = labels
+            .iter()
+            .map(|l| if *l == 1 { 2.5 } else { 2.0 })
+            .collect();
+        let one_column: Vec<bool> = (0..16).map(|i| i % 4 == 3).collect();
+        let (ap, d) = plane_ap_and_detections(
+            &gt(&labels, &depth),
+            &[pred(0.9, &left), pred(0.8, &one_column)],
+            &pd,
+        );
+        assert_eq!(
+            ap,
+            plane_ap_image(
+                &gt(&labels, &depth),
+                &[pred(0.9, &left), pred(0.8, &one_column)],
+                &pd
+            )
+        );
+        assert_eq!(
+            d,
+            vec![
+                GtDetection {
+                    id: 1,
+                    pixels: 8.0,
+                    found: true,
+                    found_0_2: false
+                },
+                GtDetection {
+                    id: 2,
+                    pixels: 8.0,
+                    found: false,
+                    found_0_2: false
+                },
+            ]
+        );
+        // Over two images, the second one finding the left plane within depth.
+        let mut acc = GtDetectionAccumulator::default();
+        acc.add(&d);
+        acc.add(&[GtDetection {
+            id: 1,
+            pixels: 4.0,
+            found: true,
+            found_0_2: true,
+        }]);
+        let r = acc.result(&[(1, crate::classes::PlaneClass::Wall)]);
+        assert_eq!(r.len(), 2);
+        assert_eq!(
+            (r[0].id, r[0].class, r[0].images),
+            (1, Some(crate::classes::PlaneClass::Wall), 2)
+        );
+        assert_eq!(
+            (r[0].mean_pixels, r[0].found, r[0].found_0_2),
+            (6.0, 1.0, 0.5)
+        );
+        assert_eq!((r[1].id, r[1].class, r[1].found), (2, None, 0.0));
     }
 
     #[test]

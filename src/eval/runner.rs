@@ -125,6 +125,9 @@ pub struct EvalReport {
     /// Plane AP at 0.2 / 0.4 / 0.6 / 0.9 / ∞ m (stage `final`, sequences with plane GT).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub plane_ap: Option<super::planes::PlaneAp>,
+    /// How often each GT plane was detected (stage `final`, plane GT), in id order.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub plane_gt: Option<Vec<super::GtPlaneDetection>>,
     /// Semantic mAP (stage `final`, plane GT).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub semantic_map: Option<f64>,
@@ -205,6 +208,7 @@ pub fn evaluate(
     let mut acc = DepthAccumulator::default();
     let mut acc_final = DepthAccumulator::default();
     let mut ap = super::PlaneApAccumulator::default();
+    let mut gt_detections = super::GtDetectionAccumulator::default();
     let mut sem = super::SemanticMapAccumulator::default();
     let mut seg = super::SegmentationAccumulator::default();
     let mut has_plane_gt = false;
@@ -311,7 +315,10 @@ pub fn evaluate(
                             {
                                 eprintln!("frame {}: could not write dump: {e}", target.id);
                             }
-                            ap.add(super::plane_ap_image(&egt, &preds, rec.depth.as_slice()));
+                            let (image_ap, detections) =
+                                super::plane_ap_and_detections(&egt, &preds, rec.depth.as_slice());
+                            ap.add(image_ap);
+                            gt_detections.add(&detections);
                             sem.add(&egt, &preds);
                             seg.add(super::segmentation_metrics(&egt, &preds));
                         }
@@ -346,6 +353,7 @@ pub fn evaluate(
         failed,
         depth_final: with_planes.then(|| acc_final.mean().into()),
         plane_ap: has_plane_gt.then(|| ap.mean()),
+        plane_gt: has_plane_gt.then(|| gt_detections.result(&class_of)),
         semantic_map: has_plane_gt.then(|| sem.result().map),
         semantic_per_class: has_plane_gt.then(|| sem.result().per_class),
         seg: has_plane_gt.then(|| seg.mean()),
