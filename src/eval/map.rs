@@ -310,7 +310,8 @@ impl Fused {
         }
     }
 
-    fn matched(&self, s: &PairScore) -> PlaneMatch {
+    /// This plane against a GT plane, as the report shows it.
+    fn as_match(&self, s: &PairScore) -> PlaneMatch {
         PlaneMatch {
             map_id: self.id,
             confirmed: self.confirmed,
@@ -322,6 +323,7 @@ impl Fused {
     }
 }
 
+#[derive(Clone, Copy)]
 struct PairScore {
     angle_deg: f64,
     offset_m: f64,
@@ -329,14 +331,9 @@ struct PairScore {
     iou_observed: f64,
 }
 
-/// The pair's score where it matches (normal, overlap and offset within the gates).
+/// The pair's score where the normals are within the match gate and the extents overlap; it
+/// matches where its offset is also below [`MATCH_OFFSET_M`].
 fn score_pair(g: &GtSampled, f: &Fused) -> Option<PairScore> {
-    score_pair_within(g, f, MATCH_OFFSET_M)
-}
-
-/// The pair's score where the normals are within the match gate, the extents overlap and the
-/// offset is below `max_offset_m`.
-fn score_pair_within(g: &GtSampled, f: &Fused, max_offset_m: f64) -> Option<PairScore> {
     let angle_deg = g
         .normal
         .dot(f.plane.normal)
@@ -382,9 +379,6 @@ fn score_pair_within(g: &GtSampled, f: &Fused, max_offset_m: f64) -> Option<Pair
         return None;
     }
     let offset_m = sum / n as f64;
-    if offset_m >= max_offset_m {
-        return None;
-    }
     let iou = inter_m2 / (g.area_m2 + f.area_m2 - inter_m2).max(1e-12);
     let obs_m2 = n_obs as f64 * cell_area;
     let inter_obs_m2 = (inter_obs as f64 * cell_area).min(obs_m2).min(f.area_m2);
@@ -413,23 +407,29 @@ pub fn evaluate_map(gt: &MapGroundTruth, map: &PlaneMap) -> MapReport {
     for g in &gt.planes {
         let in_recall = g.area_m2 > RECALL_MIN_AREA_M2 && g.frames_seen >= RECALL_MIN_FRAMES;
         gt_planes += usize::from(in_recall);
+        let scored: Vec<(usize, PairScore)> = fused
+            .iter()
+            .enumerate()
+            .filter_map(|(j, f)| Some((j, score_pair(g, f)?)))
+            .collect();
         let mut best: Option<(PairScore, usize)> = None;
-        for (j, f) in fused.iter().enumerate() {
-            if let Some(s) = score_pair(g, f) {
-                fused_matched[j] = true;
-                if best.as_ref().is_none_or(|(b, _)| s.iou > b.iou) {
-                    best = Some((s, j));
-                }
+        for &(j, s) in scored.iter().filter(|(_, s)| s.offset_m < MATCH_OFFSET_M) {
+            fused_matched[j] = true;
+            if best.is_none_or(|(b, _)| s.iou > b.iou) {
+                best = Some((s, j));
             }
         }
-        let matched = best.as_ref().map(|(b, j)| fused[*j].matched(b));
+        let matched = best.map(|(b, j)| fused[j].as_match(&b));
         let nearest = if matched.is_some() {
             None
         } else {
-            fused
+            let tentative_scored = tentative
                 .iter()
-                .chain(&tentative)
-                .filter_map(|f| Some(f.matched(&score_pair_within(g, f, f64::INFINITY)?)))
+                .filter_map(|f| Some(f.as_match(&score_pair(g, f)?)));
+            scored
+                .iter()
+                .map(|(j, s)| fused[*j].as_match(s))
+                .chain(tentative_scored)
                 .min_by(|a, b| a.offset_m.total_cmp(&b.offset_m))
         };
         outcomes.push(GtPlaneOutcome {

@@ -253,14 +253,9 @@ mod tests {
             &[pred(0.9, &left), pred(0.8, &one_column)],
             &pd,
         );
-        assert_eq!(
-            ap,
-            plane_ap_image(
-                &gt(&labels, &depth),
-                &[pred(0.9, &left), pred(0.8, &one_column)],
-                &pd
-            )
-        );
+        // The AP of the same pairing: nothing matches at τ = 0.2, 0.4; from 0.6 on, rank 0 matches
+        // the left plane (P = 1, R = 1/2) and rank 1 nothing → AP = 0.5.
+        assert_eq!(ap, Some([0.0, 0.0, 0.5, 0.5, 0.5]));
         assert_eq!(
             d,
             vec![
