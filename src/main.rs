@@ -579,6 +579,34 @@ fn run(cli: Cli) -> Result<ExitCode> {
                             g.frames_seen
                         );
                     }
+                    for u in &m.unmatched {
+                        let nearest = match &u.nearest_gt {
+                            Some(n) => format!(
+                                "nearest GT {} {} {:.2} m off, {:.1}° apart",
+                                n.id,
+                                n.class.name(),
+                                n.offset_m,
+                                n.angle_deg
+                            ),
+                            None => format!(
+                                "no GT plane under it within the angle gate; {:.1}° from the nearest GT direction",
+                                u.gt_direction_deg
+                            ),
+                        };
+                        println!(
+                            "map false        plane {} {} {:.2} m² at ({:.2}, {:.2}, {:.2}), {} sightings at {:.1} m from cameras {:.2} m apart, normal ±{:.1}°: {nearest}",
+                            u.map_id,
+                            u.class.name(),
+                            u.area_m2,
+                            u.centre[0],
+                            u.centre[1],
+                            u.centre[2],
+                            u.observations,
+                            u.mean_depth_m,
+                            u.view_span_m,
+                            u.normal_sigma_deg
+                        );
+                    }
                 }
                 if let Some(t) = report.fuse_ms {
                     println!("fusion           {t:.2} ms per frame");

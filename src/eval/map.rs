@@ -17,6 +17,10 @@
 //! - **Per GT plane** (`planes`): its match, or, for a miss, the nearest plane left in the map
 //!   (tentative ones included), so a miss reads as never confirmed, fused too far off, or nothing
 //!   there at all.
+//! - **Per unmatched fused plane** (`unmatched`): what each false plane is (class, sightings, area,
+//!   viewing depth, normal uncertainty, the angle from its normal to the nearest GT normal) and
+//!   the GT plane nearest to it within the angle gate, so a false plane reads as "a wall fused 8 cm
+//!   off" or "no GT plane under it at all".
 
 use crate::classes::PlaneClass;
 use crate::dataset::recording::GtPlane;
@@ -86,6 +90,50 @@ pub struct PlaneMatch {
     pub iou: f64,
 }
 
+/// A confirmed fused plane that matches no GT plane.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct UnmatchedPlane {
+    /// Map plane id.
+    pub map_id: u64,
+    /// Its voted class.
+    pub class: PlaneClass,
+    /// Its sightings.
+    pub observations: u32,
+    /// Area of its extent, m².
+    pub area_m2: f64,
+    /// Mean viewing depth of its sightings, m.
+    pub mean_depth_m: f64,
+    /// Largest distance between the cameras that saw it, m.
+    pub view_span_m: f64,
+    /// Standard error of its normal, degrees.
+    pub normal_sigma_deg: f64,
+    /// Its world normal.
+    pub normal: [f64; 3],
+    /// Centroid of its extent, world, m.
+    pub centre: [f64; 3],
+    /// Angle from its normal to the nearest normal of any GT plane (either sign), degrees: a far
+    /// wall MVS turned reads as a few degrees off every GT direction.
+    pub gt_direction_deg: f64,
+    /// Of the GT planes within the angle gate that overlap it, the one with the smallest offset
+    /// (`map_id` in the match is this plane's); `None` where no GT plane is within 10° under it.
+    pub nearest_gt: Option<GtNearest>,
+}
+
+/// A GT plane as the nearest to a false fused plane.
+#[derive(Debug, Clone, Copy, Serialize, PartialEq)]
+pub struct GtNearest {
+    /// GT plane id.
+    pub id: u16,
+    /// Its class.
+    pub class: PlaneClass,
+    /// Normal angle, degrees.
+    pub angle_deg: f64,
+    /// Mean distance of the fused plane's cells over the GT polygon to the GT plane, m.
+    pub offset_m: f64,
+    /// Polygon IoU.
+    pub iou: f64,
+}
+
 /// The `"map"` object of the eval report.
 #[derive(Debug, Clone, Serialize, PartialEq)]
 pub struct MapReport {
@@ -117,6 +165,8 @@ pub struct MapReport {
     pub gt_matched: usize,
     /// Every GT plane with a polygon, in id order.
     pub planes: Vec<GtPlaneOutcome>,
+    /// The confirmed fused planes that match no GT plane, in map id order.
+    pub unmatched: Vec<UnmatchedPlane>,
 }
 
 struct GtSampled {
@@ -292,6 +342,10 @@ struct Fused {
     id: u64,
     confirmed: bool,
     observations: u32,
+    class: PlaneClass,
+    mean_depth_m: f64,
+    view_span_m: f64,
+    normal_sigma_deg: f64,
     plane: crate::geometry::WorldPlane,
     shape: Shape,
     area_m2: f64,
@@ -304,10 +358,28 @@ impl Fused {
             id: p.id,
             confirmed: p.confirmed,
             observations: p.observations,
+            class: p.class(),
+            mean_depth_m: p.mean_depth_m(),
+            view_span_m: p.view_span_m,
+            normal_sigma_deg: p.normal_sigma_deg(),
             plane: p.plane,
             area_m2: shape.area_m2(),
             shape,
         }
+    }
+
+    /// Centroid of its occupied cells, on the plane.
+    fn centre(&self) -> DVec3 {
+        let (sum, n) = self
+            .shape
+            .occupied()
+            .fold((DVec3::ZERO, 0usize), |(s, n), c| {
+                (
+                    s + self.plane.project(self.shape.point_in_cell(c, 0.5, 0.5)),
+                    n + 1,
+                )
+            });
+        sum / n.max(1) as f64
     }
 
     /// This plane against a GT plane, as the report shows it.
@@ -402,6 +474,7 @@ pub fn evaluate_map(gt: &MapGroundTruth, map: &PlaneMap) -> MapReport {
         .collect();
     let mut outcomes = Vec::with_capacity(gt.planes.len());
     let mut fused_matched = vec![false; fused.len()];
+    let mut fused_nearest: Vec<Option<GtNearest>> = vec![None; fused.len()];
     let (mut gt_planes, mut gt_matched) = (0usize, 0usize);
     let (mut angle, mut offset, mut iou, mut iou_obs) = (0.0, 0.0, 0.0, 0.0);
     for g in &gt.planes {
@@ -412,6 +485,17 @@ pub fn evaluate_map(gt: &MapGroundTruth, map: &PlaneMap) -> MapReport {
             .enumerate()
             .filter_map(|(j, f)| Some((j, score_pair(g, f)?)))
             .collect();
+        for &(j, s) in &scored {
+            if fused_nearest[j].is_none_or(|n| s.offset_m < n.offset_m) {
+                fused_nearest[j] = Some(GtNearest {
+                    id: g.plane.id,
+                    class: g.plane.class,
+                    angle_deg: s.angle_deg,
+                    offset_m: s.offset_m,
+                    iou: s.iou,
+                });
+            }
+        }
         let mut best: Option<(PairScore, usize)> = None;
         for &(j, s) in scored.iter().filter(|(_, s)| s.offset_m < MATCH_OFFSET_M) {
             fused_matched[j] = true;
@@ -451,6 +535,31 @@ pub fn evaluate_map(gt: &MapGroundTruth, map: &PlaneMap) -> MapReport {
         }
     }
     outcomes.sort_by_key(|o| o.id);
+    let mut unmatched: Vec<UnmatchedPlane> = fused
+        .iter()
+        .zip(&fused_matched)
+        .zip(&fused_nearest)
+        .filter(|((_, m), _)| !**m)
+        .map(|((f, _), nearest_gt)| UnmatchedPlane {
+            map_id: f.id,
+            class: f.class,
+            observations: f.observations,
+            area_m2: f.area_m2,
+            mean_depth_m: f.mean_depth_m,
+            view_span_m: f.view_span_m,
+            normal_sigma_deg: f.normal_sigma_deg,
+            normal: f.plane.normal.to_array(),
+            centre: f.centre().to_array(),
+            gt_direction_deg: gt
+                .planes
+                .iter()
+                .map(|g| g.normal.dot(f.plane.normal).abs().clamp(0.0, 1.0).acos())
+                .fold(f64::INFINITY, f64::min)
+                .to_degrees(),
+            nearest_gt: *nearest_gt,
+        })
+        .collect();
+    unmatched.sort_by_key(|u| u.map_id);
     // Chamfer / F-score.
     let mut fused_points = Vec::new();
     for f in &fused {
@@ -522,5 +631,98 @@ pub fn evaluate_map(gt: &MapGroundTruth, map: &PlaneMap) -> MapReport {
         gt_planes,
         gt_matched,
         planes: outcomes,
+        unmatched,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::fusion::{FusionConfig, PlaneObservation};
+    use crate::geometry::WorldPlane;
+
+    /// Sightings of the 2 × 2 m square `x ∈ [0, 2]`, `z ∈ [0, 2]` of the wall `y = 2` (normal −y,
+    /// towards the cameras at y = 0), turned by `turn_deg` about the vertical through (1, 2) and
+    /// moved `shift` metres towards the cameras; `frame` moves the camera 0.2 m along x.
+    fn sighting(frame: u64, turn_deg: f64, shift: f64) -> PlaneObservation {
+        let t = turn_deg.to_radians();
+        let normal = DVec3::new(t.sin(), -t.cos(), 0.0);
+        let along = DVec3::new(t.cos(), t.sin(), 0.0);
+        let centre = DVec3::new(1.0, 2.0, 1.0) + normal * shift;
+        let mut points = Vec::new();
+        for j in 0..=40 {
+            for i in 0..=40 {
+                let (a, b) = (f64::from(i) * 0.05 - 1.0, f64::from(j) * 0.05 - 1.0);
+                points.push(centre + along * a + DVec3::Z * b);
+            }
+        }
+        PlaneObservation {
+            frame_id: frame,
+            timestamp_ns: 0,
+            plane: WorldPlane::new(normal, -normal.dot(centre)).unwrap(),
+            class: PlaneClass::Wall,
+            score: 0.9,
+            colour: [128.0; 3],
+            weights: vec![1.0; points.len()],
+            points,
+            median_depth_m: 2.0,
+            normal_sigma_rad: 0.0,
+            camera: DVec3::new(frame as f64 * 0.2, 0.0, 1.0),
+            up: None,
+            wall_axis: None,
+        }
+    }
+
+    #[test]
+    fn false_planes_are_reported_with_the_gt_plane_nearest_to_them() {
+        let wall = GtPlane {
+            id: 3,
+            class: PlaneClass::Wall,
+            normal: [0.0, -1.0, 0.0],
+            offset: 2.0,
+            polygon: vec![
+                [0.0, 2.0, 0.0],
+                [2.0, 2.0, 0.0],
+                [2.0, 2.0, 2.0],
+                [0.0, 2.0, 2.0],
+            ],
+        };
+        let mut gt = MapGroundTruth::new(std::slice::from_ref(&wall));
+        gt.planes[0].frames_seen = 20;
+        gt.planes[0].observed.iter_mut().for_each(|o| *o = true);
+        // The wall itself, a parallel plane 20 cm in front of it and one turned 45°: each seen
+        // 8 times from cameras 1.4 m apart, so all three are confirmed.
+        let mut map = PlaneMap::new(FusionConfig::default());
+        for f in 0..8 {
+            map.integrate(&[sighting(f, 0.0, 0.0)]);
+            map.integrate(&[sighting(f, 0.0, 0.2)]);
+            map.integrate(&[sighting(f, 45.0, 0.3)]);
+        }
+        assert_eq!(map.confirmed_len(), 3);
+        let m = evaluate_map(&gt, &map);
+        assert_eq!((m.gt_planes, m.gt_matched, m.fused_planes), (1, 1, 3));
+        assert!((m.precision - 1.0 / 3.0).abs() < 1e-12, "{m:?}");
+        assert_eq!(m.unmatched.len(), 2, "{m:?}");
+        let matched_id = m.planes[0].matched.map(|b| b.map_id);
+        assert!(m.unmatched.iter().all(|u| Some(u.map_id) != matched_id));
+        let by_turn = |deg: f64| {
+            m.unmatched
+                .iter()
+                .find(|u| (u.gt_direction_deg - deg).abs() < 0.5)
+                .unwrap_or_else(|| panic!("no false plane {deg}° off: {m:?}"))
+        };
+        // The parallel one: the wall is under it, 20 cm off; its centre is the square's.
+        let parallel = by_turn(0.0);
+        let near = parallel.nearest_gt.expect("the wall is under it");
+        assert_eq!((near.id, near.class), (3, PlaneClass::Wall));
+        assert!((near.offset_m - 0.2).abs() < 0.01, "{near:?}");
+        assert!(near.angle_deg < 0.1 && near.iou > 0.5, "{near:?}");
+        let c = DVec3::from_array(parallel.centre);
+        assert!(c.distance(DVec3::new(1.0, 1.8, 1.0)) < 0.06, "{c}");
+        assert_eq!(parallel.observations, 8);
+        assert!((parallel.view_span_m - 1.4).abs() < 1e-9);
+        assert!((parallel.mean_depth_m - 2.0).abs() < 1e-9);
+        // The turned one is beyond the angle gate of every GT plane.
+        assert!(by_turn(45.0).nearest_gt.is_none(), "{m:?}");
     }
 }

@@ -423,6 +423,11 @@ impl GlobalPlane {
         self.spread_m / f64::from(self.observations.max(1)).sqrt()
     }
 
+    /// Mean over its observations of their median viewing depth, m.
+    pub fn mean_depth_m(&self) -> f64 {
+        self.depth_sum_m / f64::from(self.observations.max(1))
+    }
+
     /// Standard error of the normal, degrees.
     pub fn normal_sigma_deg(&self) -> f64 {
         self.tilt_spread_rad.to_degrees() / f64::from(self.observations.max(1)).sqrt()
@@ -751,7 +756,7 @@ impl PlaneMap {
         } else {
             1.0
         };
-        let mean_depth_m = plane.depth_sum_m / f64::from(plane.observations.max(1));
+        let mean_depth_m = plane.mean_depth_m();
         let span_m = if config.confirm_parallax > 0.0 {
             config
                 .confirm_view_span_m
