@@ -83,7 +83,12 @@ pub struct FusionConfig {
     /// are rare, and far-wall MVS errors produce them. So does an upright plane beyond
     /// `manhattan_snap_deg` of the wall directions, where they are known (on four 300-frame rooms
     /// map precision 0.851 → 0.875 at equal recall, 0.760 → 0.833 with observations out to 6 m;
-    /// furniture at odd angles needs the same extra evidence). 1 turns it off.
+    /// furniture at odd angles needs the same extra evidence). Of such a plane's observations only
+    /// the certain ones (normal standard error at most `found_max_sigma_deg`) count: on seed 1 two
+    /// false planes, a cabinet front 20° and a picture 30° off the walls, were confirmed by
+    /// dozens of uncertain per-frame planes that shared the error (map precision on four rooms
+    /// 0.810 → 0.879 at recall 0.489; counting only certain observations for every plane gave
+    /// 0.929 but lost a seed-5 sofa face, recall 0.475). 1 turns it off.
     pub confirm_slanted_factor: f64,
     /// A tentative plane unseen for this many frames is removed.
     pub tentative_ttl_frames: u64,
@@ -379,6 +384,9 @@ pub struct GlobalPlane {
     pub weight: f64,
     /// Per-frame observations fused (merges add up).
     pub observations: u32,
+    /// Of those, the ones certain enough to start a plane (normal standard error at most
+    /// `found_max_sigma_deg`): only these count towards confirmation.
+    pub certain_observations: u32,
     /// Class votes (score × points), by class id − 1.
     pub votes: [f64; NUM_CLASSES],
     /// Mean colour of the observed pixels.
@@ -764,7 +772,15 @@ impl PlaneMap {
         } else {
             config.confirm_view_span_m
         };
-        f64::from(plane.observations) >= factor * f64::from(config.confirm_observations)
+        // Only certain sightings vouch for an unusual orientation: the uncertain ones that joined
+        // such a plane share the bias that turned it (a cabinet front seen merged with its side,
+        // one view after another).
+        let count = if slanted {
+            plane.certain_observations
+        } else {
+            plane.observations
+        };
+        f64::from(count) >= factor * f64::from(config.confirm_observations)
             && plane.view_span_m >= factor * span_m
     }
 
@@ -1085,6 +1101,7 @@ impl PlaneMap {
                 tilt_spread_rad: 0.0,
                 weight: 0.0,
                 observations: 0,
+                certain_observations: 0,
                 votes: [0.0; NUM_CLASSES],
                 colour: obs.colour,
                 first_seen: seen,
@@ -1184,6 +1201,8 @@ impl PlaneMap {
         plane.weight += m.w;
         plane.votes[usize::from(obs.class.id() - 1)] += f64::from(obs.score) * n_points;
         plane.observations += 1;
+        plane.certain_observations +=
+            u32::from(obs.normal_sigma_rad <= self.config.found_max_sigma_deg.to_radians());
         plane.depth_sum_m += obs.median_depth_m;
         plane.last_seen = Sighting {
             frame_id: obs.frame_id,
@@ -1254,6 +1273,7 @@ impl PlaneMap {
             *v += o;
         }
         k.observations += g.observations;
+        k.certain_observations += g.certain_observations;
         k.depth_sum_m += g.depth_sum_m;
         if g.first_seen.frame_id < k.first_seen.frame_id {
             k.first_seen = g.first_seen;
@@ -1489,6 +1509,31 @@ mod tests {
         assert_eq!(confirmed_at(30.0, None), Some(2), "no axes known");
         // 30° off the nearest wall direction (12° hold): 6 sightings and 0.6 m.
         assert_eq!(confirmed_at(30.0, Some(DVec3::X)), Some(5));
+    }
+
+    #[test]
+    fn only_certain_sightings_confirm_an_unusual_orientation() {
+        // Every other sighting has a normal standard error above `found_max_sigma_deg` (7°): it
+        // joins the plane the first one started but does not vouch for its orientation.
+        let confirmed_at = |turn_deg: f64| {
+            let t = turn_deg.to_radians();
+            let normal = DVec3::new(t.sin(), -t.cos(), 0.0);
+            let mut map = PlaneMap::new(config());
+            (0..16u64).find(|&f| {
+                let mut o = rect_obs(f, normal, DVec3::new(0.0, 2.0, 0.0), (3.0, 2.0), 0.0, 2.0);
+                o.up = Some(DVec3::Z);
+                o.wall_axis = Some(DVec3::X);
+                o.normal_sigma_rad = if f % 2 == 1 { 10f64.to_radians() } else { 0.0 };
+                map.integrate(&[o])
+                    .events
+                    .iter()
+                    .any(|e| matches!(e, MapEvent::Added { .. }))
+            })
+        };
+        // On the wall directions all three sightings count.
+        assert_eq!(confirmed_at(5.0), Some(2));
+        // 30° off them: the 6th certain sighting is frame 10.
+        assert_eq!(confirmed_at(30.0), Some(10));
     }
 
     #[test]
