@@ -42,6 +42,14 @@ pub struct ObserveConfig {
     /// 300-frame rooms, map precision / recall / F-score at 2: 0.879 / 0.489 / 0.771; at 3: 0.908 /
     /// 0.489 / 0.787; at 4 (inverse variance of independent points): 0.908 / 0.489 / 0.781.
     pub depth_weight_exponent: f64,
+    /// The depth scatter behind an observation's normal standard error is at least this fraction
+    /// of its median depth. The frame's MVS errors are correlated across a region, so the scatter
+    /// about the plane understates them; on a thin strip (seed 1's striped wallpaper splits into
+    /// regions a few pixels wide) that made azimuths 25° off look certain. By default 0.005. On
+    /// four 300-frame rooms, map precision / recall / F-score at 0: 0.908 / 0.489 / 0.787; at
+    /// 0.005: 0.958 / 0.489 / 0.788; at 0.0075: 0.929 / 0.489 / 0.761; at 0.01: 0.929 / 0.489 /
+    /// 0.760 (seed 1's F-score 0.83 → 0.71 beyond 0.005, a seed-7 false plane returns).
+    pub min_depth_scatter_rel: f64,
 }
 
 impl Default for ObserveConfig {
@@ -52,6 +60,7 @@ impl Default for ObserveConfig {
             min_points: 20,
             support_rel: 0.05,
             depth_weight_exponent: 3.0,
+            min_depth_scatter_rel: 0.005,
         }
     }
 }
@@ -79,7 +88,8 @@ pub struct PlaneObservation {
     /// Median depth of its points, m (gates scale with it: far planes tolerate more).
     pub median_depth_m: f64,
     /// Standard error of the plane's normal from this one view, radians: the RMS of the frame's own
-    /// MVS depth about the plane (perpendicular to it), over the points' spread along their
+    /// MVS depth about the plane (perpendicular to it; at least
+    /// `ObserveConfig::min_depth_scatter_rel` of the median depth), over the points' spread along their
     /// narrowest in-plane direction. A thin stripe cannot fix its tilt across itself; the per-pixel
     /// errors of MVS are correlated, so this is not divided by √n.
     pub normal_sigma_rad: f64,
@@ -160,7 +170,9 @@ pub fn observe(
             &points,
             world.normal,
             rec.world_up,
-            (residual_sq / points.len() as f64).sqrt(),
+            (residual_sq / points.len() as f64)
+                .sqrt()
+                .max(config.min_depth_scatter_rel * median_depth_m),
         );
         out.push(PlaneObservation {
             frame_id: frame.id,
@@ -263,6 +275,22 @@ mod tests {
         };
         let far = &observe(&frame, &rec, &depth, &squared)[0];
         assert!((far.weights[0] - 0.8 / 16.0).abs() < 1e-6);
+    }
+
+    #[test]
+    fn a_smooth_region_still_claims_no_sharper_normal_than_the_depth_scatter_floor_allows() {
+        let (frame, rec, depth) = two_planes();
+        // The far half: 32 columns 0.08 m apart at 4 m, its narrowest in-plane direction; the MVS
+        // depth lies exactly on the plane, so only the floor (0.5 % of 4 m) is left.
+        let sd_x = 0.08 * ((32.0f64 * 32.0 - 1.0) / 12.0).sqrt();
+        let far = &observe(&frame, &rec, &depth, &ObserveConfig::default())[0];
+        let expected = (0.005f64 * 4.0).atan2(sd_x);
+        assert!((far.normal_sigma_rad - expected).abs() < 1e-6, "{far:?}");
+        let unfloored = ObserveConfig {
+            min_depth_scatter_rel: 0.0,
+            ..ObserveConfig::default()
+        };
+        assert!(observe(&frame, &rec, &depth, &unfloored)[0].normal_sigma_rad < 1e-9);
     }
 
     /// Points on the plane z = 0 at x ∈ {0, 0.1, …, 1}, y ∈ {0, 0.05, 0.1}.
