@@ -80,10 +80,13 @@ pub struct FusionConfig {
     pub confirm_parallax: f64,
     /// A plane that is neither level nor upright (beyond `gravity_snap_deg`, where the world up
     /// is known) needs this many times the observations and the view span: indoors such planes
-    /// are rare, and far-wall MVS errors produce them. So does an upright plane beyond
-    /// `manhattan_snap_deg` of the wall directions, where they are known (on four 300-frame rooms
-    /// map precision 0.851 → 0.875 at equal recall, 0.760 → 0.833 with observations out to 6 m;
-    /// furniture at odd angles needs the same extra evidence). Of such a plane's observations only
+    /// are rare, and far-wall MVS errors produce them. An upright plane beyond
+    /// `manhattan_snap_deg` of the wall directions, where they are known, needs this many times
+    /// the observations (on four 300-frame rooms map precision 0.851 → 0.875 at equal recall,
+    /// 0.760 → 0.833 with observations out to 6 m) but no more camera travel: a seed-5 box face
+    /// turned 21° from the walls expired unconfirmed with 30 sightings from cameras 0.61 m apart
+    /// (four rooms: recall 0.489 → 0.503 at precision 0.958; without the doubled travel for
+    /// slanted planes too, a false 11 m² plane 16° off level came in). Of such a plane's observations only
     /// the certain ones (normal standard error at most `found_max_sigma_deg`) count: on seed 1 two
     /// false planes, a cabinet front 20° and a picture 30° off the walls, were confirmed by
     /// dozens of uncertain per-frame planes that shared the error (map precision on four rooms
@@ -735,9 +738,10 @@ impl PlaneMap {
         }
     }
 
-    /// Whether a tentative plane has been seen often enough from cameras far enough apart; a plane
-    /// neither level nor upright (world up known), or upright but off the wall directions `axis`
-    /// (where known), needs `confirm_slanted_factor` times both.
+    /// Whether a tentative plane has been seen often enough from cameras far enough apart. A plane
+    /// neither level nor upright (world up known) needs `confirm_slanted_factor` times both; one
+    /// upright but off the wall directions `axis` (where known) that many times the sightings.
+    /// For both only the certain sightings count.
     fn has_confirming_evidence(
         config: &FusionConfig,
         plane: &GlobalPlane,
@@ -745,24 +749,29 @@ impl PlaneMap {
     ) -> bool {
         let snap = config.gravity_snap_deg.to_radians();
         let n = plane.plane.normal;
-        let slanted = snap > 0.0
-            && plane
-                .up
-                .is_some_and(|up| match gravity_hold(n.dot(up), snap) {
-                    GravityHold::Slanted => true,
-                    // Off the wall directions: a far wall whose azimuth MVS spoilt (or furniture
-                    // at an odd angle, which needs the same extra evidence).
-                    GravityHold::Upright => axis.is_some_and(|a| {
+        let (slanted, off_axis) = match plane.up.filter(|_| snap > 0.0) {
+            None => (false, false),
+            Some(up) => match gravity_hold(n.dot(up), snap) {
+                GravityHold::Slanted => (true, false),
+                // Off the wall directions: a far wall whose azimuth MVS spoilt, or furniture at
+                // an odd angle.
+                GravityHold::Upright => (
+                    false,
+                    axis.is_some_and(|a| {
                         let horizontal = (n - up * n.dot(up)).normalize_or_zero();
                         let snap = config.manhattan_snap_deg.to_radians();
                         manhattan::nearest_axis(horizontal, up, a, snap).is_none()
                     }),
-                    GravityHold::Level => false,
-                });
-        let factor = if slanted {
-            config.confirm_slanted_factor
-        } else {
-            1.0
+                ),
+                GravityHold::Level => (false, false),
+            },
+        };
+        let factor = |applies: bool| {
+            if applies {
+                config.confirm_slanted_factor
+            } else {
+                1.0
+            }
         };
         let mean_depth_m = plane.mean_depth_m();
         let span_m = if config.confirm_parallax > 0.0 {
@@ -775,13 +784,16 @@ impl PlaneMap {
         // Only certain sightings vouch for an unusual orientation: the uncertain ones that joined
         // such a plane share the bias that turned it (a cabinet front seen merged with its side,
         // one view after another).
-        let count = if slanted {
+        let unusual = slanted || off_axis;
+        let count = if unusual {
             plane.certain_observations
         } else {
             plane.observations
         };
-        f64::from(count) >= factor * f64::from(config.confirm_observations)
-            && plane.view_span_m >= factor * span_m
+        // The camera travel is doubled for slanted planes only: a box turned from the walls, seen
+        // from 2 m by cameras 0.6 m apart, is as well triangulated as a wall.
+        f64::from(count) >= factor(unusual) * f64::from(config.confirm_observations)
+            && plane.view_span_m >= factor(slanted) * span_m
     }
 
     fn angle_gate(&self, plane: &GlobalPlane) -> f64 {
@@ -1509,6 +1521,34 @@ mod tests {
         assert_eq!(confirmed_at(30.0, None), Some(2), "no axes known");
         // 30° off the nearest wall direction (12° hold): 6 sightings and 0.6 m.
         assert_eq!(confirmed_at(30.0, Some(DVec3::X)), Some(5));
+    }
+
+    #[test]
+    fn an_upright_plane_off_the_wall_directions_needs_more_sightings_but_not_more_travel() {
+        // Cameras 0.1 m apart per frame (config: 3 sightings, 0.3 m), the world up +z known and
+        // the wall direction +x: the frame of confirmation of a plane `tilt_deg` off upright and
+        // `turn_deg` off −y in azimuth.
+        let confirmed_at = |turn_deg: f64, tilt_deg: f64| {
+            let (t, s) = (turn_deg.to_radians(), tilt_deg.to_radians());
+            let normal = DVec3::new(t.sin() * s.cos(), -t.cos() * s.cos(), s.sin());
+            let mut map = PlaneMap::new(config());
+            (0..12u64).find(|&f| {
+                let mut o = rect_obs(f, normal, DVec3::new(0.0, 2.0, 0.0), (3.0, 2.0), 0.0, 2.0);
+                o.camera = DVec3::new(f as f64 * 0.1, 0.0, 1.0);
+                o.up = Some(DVec3::Z);
+                o.wall_axis = Some(DVec3::X);
+                map.integrate(&[o])
+                    .events
+                    .iter()
+                    .any(|e| matches!(e, MapEvent::Added { .. }))
+            })
+        };
+        // On the wall directions: 3 sightings and 0.3 m, at the 4th.
+        assert_eq!(confirmed_at(0.0, 0.0), Some(3));
+        // 30° off them: 6 sightings, still 0.3 m.
+        assert_eq!(confirmed_at(30.0, 0.0), Some(5));
+        // 40° off upright: 6 sightings and 0.6 m.
+        assert_eq!(confirmed_at(0.0, 40.0), Some(6));
     }
 
     #[test]
