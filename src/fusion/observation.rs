@@ -20,8 +20,12 @@ const HELD_TOLERANCE: f64 = 1e-6;
 #[serde(default, deny_unknown_fields)]
 pub struct ObserveConfig {
     /// Mask pixels farther than this are not used (stereo depth error grows with depth²), m.
-    /// By default 6 (8 measured worse on 300-frame synthetic rooms: planes reaching out of the room).
-    /// On four such rooms, map precision / recall / F-score 0.851 / 0.361 / 0.660 at 5, 0.687 /
+    /// By default 7: once uncertain sightings could no longer confirm unusual orientations and
+    /// depth floored the normal standard error, four 300-frame rooms gave map precision / recall /
+    /// F-score 0.958 / 0.503 / 0.789 at 6 and 1.000 / 0.533 / 0.811 at 7 (seed 7's far wall and
+    /// its door come within 5 cm: 4.5 and 4.8 cm, from 6.5 and 6.3); 8 gave the same as 7.
+    /// Before those rules 8 measured worse than 6 (planes reaching out of the room), and
+    /// precision / recall / F-score were 0.851 / 0.361 / 0.660 at 5, 0.687 /
     /// 0.390 / 0.683 at 5.5 and 0.760 / 0.420 / 0.699 at 6 (seed-7 recall 0.18 → 0.41: its walls
     /// lie at 4.9–6 m; the false planes: a far wall 17° off the wall directions, a wall 9 cm off);
     /// with upright planes off the wall directions needing twice the evidence
@@ -55,7 +59,7 @@ pub struct ObserveConfig {
 impl Default for ObserveConfig {
     fn default() -> Self {
         Self {
-            max_depth_m: 6.0,
+            max_depth_m: 7.0,
             min_incidence_deg: 12.0,
             min_points: 20,
             support_rel: 0.05,
