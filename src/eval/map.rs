@@ -403,16 +403,15 @@ struct PairScore {
     iou_observed: f64,
 }
 
+/// Angle between two unit normals taken as axes (either sign), degrees.
+fn axis_angle_deg(a: DVec3, b: DVec3) -> f64 {
+    a.dot(b).abs().clamp(0.0, 1.0).acos().to_degrees()
+}
+
 /// The pair's score where the normals are within the match gate and the extents overlap; it
 /// matches where its offset is also below [`MATCH_OFFSET_M`].
 fn score_pair(g: &GtSampled, f: &Fused) -> Option<PairScore> {
-    let angle_deg = g
-        .normal
-        .dot(f.plane.normal)
-        .abs()
-        .clamp(0.0, 1.0)
-        .acos()
-        .to_degrees();
+    let angle_deg = axis_angle_deg(g.normal, f.plane.normal);
     if angle_deg >= MATCH_ANGLE_DEG {
         return None;
     }
@@ -553,9 +552,8 @@ pub fn evaluate_map(gt: &MapGroundTruth, map: &PlaneMap) -> MapReport {
             gt_direction_deg: gt
                 .planes
                 .iter()
-                .map(|g| g.normal.dot(f.plane.normal).abs().clamp(0.0, 1.0).acos())
-                .fold(f64::INFINITY, f64::min)
-                .to_degrees(),
+                .map(|g| axis_angle_deg(g.normal, f.plane.normal))
+                .fold(f64::INFINITY, f64::min),
             nearest_gt: *nearest_gt,
         })
         .collect();

@@ -144,6 +144,14 @@ pub struct FusionConfig {
     pub obs_sigma_weight_deg: f64,
 }
 
+impl FusionConfig {
+    /// Whether an observation's normal is certain enough to start a plane (and to count towards
+    /// confirming an unusual orientation): its standard error is within `found_max_sigma_deg`.
+    fn is_certain(&self, obs: &PlaneObservation) -> bool {
+        obs.normal_sigma_rad <= self.found_max_sigma_deg.to_radians()
+    }
+}
+
 /// The map's Manhattan frame is re-estimated every this many frames (it moves slowly, and the
 /// estimate reads every confirmed plane).
 const MANHATTAN_EVERY_FRAMES: u64 = 16;
@@ -870,9 +878,7 @@ impl PlaneMap {
             }
             let id = match best {
                 Some((_, id)) => id,
-                None if obs.normal_sigma_rad <= self.config.found_max_sigma_deg.to_radians() => {
-                    self.create(obs)
-                }
+                None if self.config.is_certain(obs) => self.create(obs),
                 None => continue,
             };
             self.absorb_observation(id, obs);
@@ -1213,8 +1219,7 @@ impl PlaneMap {
         plane.weight += m.w;
         plane.votes[usize::from(obs.class.id() - 1)] += f64::from(obs.score) * n_points;
         plane.observations += 1;
-        plane.certain_observations +=
-            u32::from(obs.normal_sigma_rad <= self.config.found_max_sigma_deg.to_radians());
+        plane.certain_observations += u32::from(self.config.is_certain(obs));
         plane.depth_sum_m += obs.median_depth_m;
         plane.last_seen = Sighting {
             frame_id: obs.frame_id,
@@ -1473,17 +1478,47 @@ mod tests {
         assert!((n.z.abs() - 40f64.to_radians().sin()).abs() < 1e-6, "{n}");
     }
 
+    /// The first of `frames` sightings (`sighting(frame)`) on which a fresh map confirms a plane.
+    fn confirmation_frame(
+        frames: u64,
+        mut sighting: impl FnMut(u64) -> PlaneObservation,
+    ) -> Option<u64> {
+        let mut map = PlaneMap::new(config());
+        (0..frames).find(|&f| {
+            map.integrate(&[sighting(f)])
+                .events
+                .iter()
+                .any(|e| matches!(e, MapEvent::Added { .. }))
+        })
+    }
+
+    /// The normal −y turned `turn_deg` in azimuth (towards +x) and tilted `tilt_deg` towards +z.
+    fn turned(turn_deg: f64, tilt_deg: f64) -> DVec3 {
+        let (t, s) = (turn_deg.to_radians(), tilt_deg.to_radians());
+        DVec3::new(t.sin() * s.cos(), -t.cos() * s.cos(), s.sin())
+    }
+
+    /// A sighting of a 3 × 2 m plane through (0, 2, 0) with the world up +z and the stream's wall
+    /// direction `axis` known.
+    fn gravity_obs(frame_id: u64, normal: DVec3, axis: Option<DVec3>) -> PlaneObservation {
+        let mut o = rect_obs(
+            frame_id,
+            normal,
+            DVec3::new(0.0, 2.0, 0.0),
+            (3.0, 2.0),
+            0.0,
+            2.0,
+        );
+        o.up = Some(DVec3::Z);
+        o.wall_axis = axis;
+        o
+    }
+
     #[test]
     fn a_slanted_plane_needs_twice_the_evidence_where_gravity_is_known() {
         // Sightings 0.2 m apart (config: 3 sightings, 0.3 m): the frame of confirmation, if any.
         let confirmed_at = |tilt_deg: f64, up: Option<DVec3>| {
-            let mut map = PlaneMap::new(config());
-            (0..8u64).find(|&f| {
-                map.integrate(&[tilted_obs(f, tilt_deg, up)])
-                    .events
-                    .iter()
-                    .any(|e| matches!(e, MapEvent::Added { .. }))
-            })
+            confirmation_frame(8, |f| tilted_obs(f, tilt_deg, up))
         };
         assert_eq!(
             confirmed_at(0.0, Some(DVec3::Z)),
@@ -1504,18 +1539,7 @@ mod tests {
         // Sightings 0.2 m apart (config: 3 sightings, 0.3 m), the world up +z known: the frame of
         // confirmation of a wall turned `turn_deg` from −y, with the stream's wall direction +x.
         let confirmed_at = |turn_deg: f64, axis: Option<DVec3>| {
-            let t = turn_deg.to_radians();
-            let normal = DVec3::new(t.sin(), -t.cos(), 0.0);
-            let mut map = PlaneMap::new(config());
-            (0..8u64).find(|&f| {
-                let mut o = rect_obs(f, normal, DVec3::new(0.0, 2.0, 0.0), (3.0, 2.0), 0.0, 2.0);
-                o.up = Some(DVec3::Z);
-                o.wall_axis = axis;
-                map.integrate(&[o])
-                    .events
-                    .iter()
-                    .any(|e| matches!(e, MapEvent::Added { .. }))
-            })
+            confirmation_frame(8, |f| gravity_obs(f, turned(turn_deg, 0.0), axis))
         };
         assert_eq!(confirmed_at(5.0, Some(DVec3::X)), Some(2), "near the axes");
         assert_eq!(confirmed_at(30.0, None), Some(2), "no axes known");
@@ -1529,18 +1553,10 @@ mod tests {
         // the wall direction +x: the frame of confirmation of a plane `tilt_deg` off upright and
         // `turn_deg` off −y in azimuth.
         let confirmed_at = |turn_deg: f64, tilt_deg: f64| {
-            let (t, s) = (turn_deg.to_radians(), tilt_deg.to_radians());
-            let normal = DVec3::new(t.sin() * s.cos(), -t.cos() * s.cos(), s.sin());
-            let mut map = PlaneMap::new(config());
-            (0..12u64).find(|&f| {
-                let mut o = rect_obs(f, normal, DVec3::new(0.0, 2.0, 0.0), (3.0, 2.0), 0.0, 2.0);
+            confirmation_frame(12, |f| {
+                let mut o = gravity_obs(f, turned(turn_deg, tilt_deg), Some(DVec3::X));
                 o.camera = DVec3::new(f as f64 * 0.1, 0.0, 1.0);
-                o.up = Some(DVec3::Z);
-                o.wall_axis = Some(DVec3::X);
-                map.integrate(&[o])
-                    .events
-                    .iter()
-                    .any(|e| matches!(e, MapEvent::Added { .. }))
+                o
             })
         };
         // On the wall directions: 3 sightings and 0.3 m, at the 4th.
@@ -1556,18 +1572,10 @@ mod tests {
         // Every other sighting has a normal standard error above `found_max_sigma_deg` (7°): it
         // joins the plane the first one started but does not vouch for its orientation.
         let confirmed_at = |turn_deg: f64| {
-            let t = turn_deg.to_radians();
-            let normal = DVec3::new(t.sin(), -t.cos(), 0.0);
-            let mut map = PlaneMap::new(config());
-            (0..16u64).find(|&f| {
-                let mut o = rect_obs(f, normal, DVec3::new(0.0, 2.0, 0.0), (3.0, 2.0), 0.0, 2.0);
-                o.up = Some(DVec3::Z);
-                o.wall_axis = Some(DVec3::X);
+            confirmation_frame(16, |f| {
+                let mut o = gravity_obs(f, turned(turn_deg, 0.0), Some(DVec3::X));
                 o.normal_sigma_rad = if f % 2 == 1 { 10f64.to_radians() } else { 0.0 };
-                map.integrate(&[o])
-                    .events
-                    .iter()
-                    .any(|e| matches!(e, MapEvent::Added { .. }))
+                o
             })
         };
         // On the wall directions all three sightings count.
