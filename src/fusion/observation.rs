@@ -44,8 +44,10 @@ pub struct ObserveConfig {
     /// A point's weight is its plane's score over depth to this power (depth floored at 0.5 m):
     /// stereo depth error grows with depth², so near views fix a plane best. By default 3. On four
     /// 300-frame rooms, map precision / recall / F-score at 2: 0.879 / 0.489 / 0.771; at 3: 0.908 /
-    /// 0.489 / 0.787; at 4 (inverse variance of independent points): 0.908 / 0.489 / 0.781.
-    pub depth_weight_exponent: f64,
+    /// 0.489 / 0.787; at 4 (inverse variance of independent points): 0.908 / 0.489 / 0.781. An
+    /// integer: `powi` per point (`powf` made fusion in `eval --stage map` on seed 1 2.74 ms per
+    /// frame against 2.02–2.26 ms, single runs).
+    pub depth_weight_exponent: i32,
     /// The depth scatter behind an observation's normal standard error is at least this fraction
     /// of its median depth. The frame's MVS errors are correlated across a region, so the scatter
     /// about the plane understates them; on a thin strip (seed 1's striped wallpaper splits into
@@ -63,7 +65,7 @@ impl Default for ObserveConfig {
             min_incidence_deg: 12.0,
             min_points: 20,
             support_rel: 0.05,
-            depth_weight_exponent: 3.0,
+            depth_weight_exponent: 3,
             min_depth_scatter_rel: 0.005,
         }
     }
@@ -156,7 +158,7 @@ pub fn observe(
                 }
                 residual_sq += (residual * n_cam.dot(ray) / ray.length()).powi(2);
                 points.push(pose.transform_point(ray * d));
-                weights.push(f64::from(p.score) / d.max(0.5).powf(config.depth_weight_exponent));
+                weights.push(f64::from(p.score) / d.max(0.5).powi(config.depth_weight_exponent));
                 depths.push(d);
                 let c = frame.rgb.get_pixel(px, py);
                 colour += DVec3::new(f64::from(c[0]), f64::from(c[1]), f64::from(c[2]));
@@ -274,7 +276,7 @@ mod tests {
             );
         }
         let squared = ObserveConfig {
-            depth_weight_exponent: 2.0,
+            depth_weight_exponent: 2,
             ..config
         };
         let far = &observe(&frame, &rec, &depth, &squared)[0];
