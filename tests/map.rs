@@ -12,7 +12,9 @@ use planemvs::synth::{SynthConfig, SynthSequence};
 /// directions: precision 1.0 with 4 planes, recall 7/18, normal 0.01°, offset 2.5 cm, F-score
 /// 0.69; with certain-only confirmation of unusual orientations, the normal-uncertainty floor,
 /// depth³ weights and observations out to 7 m: precision 1.0 with 6 planes, recall 9/18, normal
-/// 0.07°, offset 2.6 cm, F-score 0.79), with margin for run-to-run float
+/// 0.07°, offset 2.6 cm, F-score 0.79; with the stream floor from near points and turned upright
+/// planes taking their contact line: precision 1.0 with 6 planes, recall 9/18, normal 0.07°,
+/// offset 1.6 cm, F-score 0.84), with margin for run-to-run float
 /// differences: the map is sparse, but what it holds is right.
 #[test]
 fn a_300_frame_room_fuses_into_accurate_planes() {

@@ -115,6 +115,23 @@ const LEVEL_DEG: f64 = 25.0;
 /// 0.3 and no check gave AP@0.2 m 0.464 / 0.466 / 0.466 and seed-5 stitched AbsRel
 /// 0.0402 / 0.0387 / 0.0419.
 const SLANTED_MAX_RESIDUAL: f32 = 0.3;
+/// An upright plane off the wall directions takes the plane of its floor-contact line, turned
+/// further than a refit may ([`contact`]'s 10°), where its pixels' median residual to it is at
+/// most this (it fits them: plane MVS turned the azimuth, it did not fail) … Measured on four
+/// 300-frame rooms (seeds 5 / 1 / 3 / 7, full sequences), before the stream floor came from near
+/// points: AP@0.2 m 0.579 / 0.502 / 0.517 / 0.404 without the turn; 0.594 / 0.502 / 0.552 / 0.417
+/// at 0.1, 0.600 / 0.502 / 0.557 / 0.417 at 0.15 and 0.606 / 0.502 / 0.558 / 0.417 at 0.3, where
+/// a false upright plane at the seed-3 floor got into the map (these without the turn limit).
+const TURNED_MAX_RESIDUAL: f32 = 0.15;
+/// … and the turn is at most this, degrees: far walls of the seed-5 room came 30–35° off; the
+/// noisy contacts of the seed-7 room's far corner at 6 m gave lines 45–60° from the pooled planes,
+/// and a false plane in the map. With the floor from near points as now, the turn moved AP@0.2 m
+/// from 0.580 / 0.502 / 0.516 / 0.403 to 0.599 / 0.502 / 0.554 / 0.415, the map alike (precision
+/// / recall / F-score 0.938 / 0.533 / 0.814 and 0.938 / 0.533 / 0.813). Before that floor, the
+/// turn had cost the map (recall 0.533 → 0.491; the in-memory seed-5 room of `tests/map.rs`
+/// F-score 0.79 → 0.70, a far wall 5.4 cm off): contact refits of far walls carried the floor's
+/// error, magnified.
+const TURNED_MAX_DEG: f64 = 45.0;
 /// Upright planes covering at least this fraction of the image vote for the stream's wall
 /// directions …
 const MANHATTAN_VOTE_AREA: f64 = 0.03;
@@ -227,6 +244,47 @@ impl PlaneFit {
 fn relative_residual(q: DVec3, r: DVec3, s: f64) -> Option<f64> {
     let s_plane = q.dot(r);
     (s_plane > 0.0 && s.is_finite()).then(|| ((s - s_plane) / s_plane).abs())
+}
+
+/// The camera's height above a level region from its own reliable MVS points, each weighted by
+/// depth⁻³ as in the map: the near floor fixes the height best. `None` without such points.
+fn near_height(
+    k: &Kept,
+    up_cam: DVec3,
+    q_at: &impl Fn(u32, u32) -> Vec3,
+    ray: &impl Fn(u32, u32) -> DVec3,
+    reliable_at: &impl Fn(u32, u32) -> bool,
+) -> Option<f64> {
+    let mut samples: Vec<(f64, f64)> = Vec::new();
+    for y in k.bbox[1]..k.bbox[3] {
+        for x in k.bbox[0]..k.bbox[2] {
+            if !*k.mask.get(x, y) || !reliable_at(x, y) {
+                continue;
+            }
+            let r = ray(x, y);
+            let s = f64::from(q_at(x, y).dot(r.as_vec3()));
+            if !(s.is_finite() && s > 0.0) {
+                continue;
+            }
+            let point = r / s;
+            samples.push((-up_cam.dot(point), s.powi(3)));
+        }
+    }
+    weighted_median(samples)
+}
+
+/// The weighted median of `(value, weight)` pairs, `None` without a positive, finite total weight.
+fn weighted_median(mut samples: Vec<(f64, f64)>) -> Option<f64> {
+    samples.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let total: f64 = samples.iter().map(|s| s.1).sum();
+    if total <= 0.0 || !total.is_finite() {
+        return None;
+    }
+    let mut acc = 0.0;
+    samples.into_iter().find_map(|(v, w)| {
+        acc += w;
+        (acc >= 0.5 * total).then_some(v)
+    })
 }
 
 /// The median of `values` (the upper one of an even count), `None` without any.
@@ -684,13 +742,17 @@ fn reconstruct_with_up(
     let lowest = kept
         .iter()
         .filter(|k| k.planar && k.area as f64 > 0.03 * n_grid as f64)
-        .filter_map(|k| Some((horizontal_below(k.q)?, k.area as f64 / n_grid as f64)))
+        .filter_map(|k| Some((horizontal_below(k.q)?, k.area as f64 / n_grid as f64, k)))
         .max_by(|a, b| a.0.total_cmp(&b.0));
-    let own_height = lowest.map(|(dist, _)| dist);
+    let own_height = lowest.map(|(dist, _, _)| dist);
     // The camera's height above the floor the stream has seen before this frame.
     let stream_height = world_up.and_then(|up| Some(pose.translation.dot(up) - floor.floor(up)?));
-    if let (Some(up), Some((dist, weight))) = (world_up, lowest) {
-        floor.observe(up, pose.translation.dot(up) - dist, weight);
+    if let (Some(up), Some(up_c), Some((dist, weight, k))) = (world_up, up_cam, lowest) {
+        // The height from the region's near points rather than its pooled plane (whose least
+        // squares weigh every pixel alike): the stream floor fixes the contact refits, whose
+        // distance error is the floor's relative error times the wall's depth.
+        let height = near_height(k, up_c, &q_at, &ray, &reliable_at).unwrap_or(dist);
+        floor.observe(up, pose.translation.dot(up) - height, weight);
     }
     // A frame's lowest surface farther than FLOOR_HEIGHT_M from the stream's floor is not the
     // floor: above it, a close look at a sofa; below it, a wrong level plane (a far wall snapped
@@ -726,22 +788,16 @@ fn reconstruct_with_up(
                 continue;
             }
             let contacts = contact::floor_contacts(&k.mask, k.bbox, &floor_mask, &k_grid, floor_q);
-            if !upright {
-                // A slanted or non-planar region standing on the floor: plane MVS failed on it (a
-                // blank or far wall), and the line it stands on gives its plane, held to the wall
-                // directions where near; taken where its pixels' MVS depth agrees roughly (not an
-                // occlusion edge far behind the region).
-                let Some(line) = contact::upright_plane_on_floor_line(up, &contacts) else {
-                    continue;
-                };
+            // The upright plane of the line the region stands on, held to the wall directions
+            // where near, with its normal; `None` where its pixels' MVS depth disagrees even
+            // roughly (an occlusion edge: the floor seen far behind the region).
+            let on_floor_line = |k: &Kept, max_residual: f32| -> Option<(DVec3, bool, DVec3)> {
+                let line = contact::upright_plane_on_floor_line(up, &contacts)?;
                 let line_n = line.normalize_or_zero();
                 let held_n = manhattan_cam
                     .and_then(|axis| manhattan::nearest_axis(line_n, up, axis, manhattan_snap));
                 let q = match held_n {
-                    Some(m) => match contact::median_along(m, &contacts) {
-                        Some(d) if d > 0.0 => m / d,
-                        _ => continue,
-                    },
+                    Some(m) => m / contact::median_along(m, &contacts).filter(|d| *d > 0.0)?,
                     None => line,
                 };
                 let mut residuals = Residuals::default();
@@ -754,16 +810,36 @@ fn reconstruct_with_up(
                         }
                     }
                 }
-                if residuals
+                residuals
                     .median(config.min_reliable_fraction)
-                    .is_some_and(|r| r <= SLANTED_MAX_RESIDUAL)
-                {
+                    .is_some_and(|r| r <= max_residual)
+                    .then_some((q, held_n.is_some(), line_n))
+            };
+            if !upright {
+                // A slanted or non-planar region standing on the floor: plane MVS failed on it (a
+                // blank or far wall), and the line it stands on gives its plane.
+                if let Some((q, held, line_n)) = on_floor_line(k, SLANTED_MAX_RESIDUAL) {
                     k.q = q;
-                    k.held = held_n.is_some();
+                    k.held = held;
                     k.contact_normal = Some(line_n);
                     k.planar = true;
                 }
-            } else if let Some(f) = contact::refit_on_floor(k.q, up, &contacts) {
+                continue;
+            }
+            let refit = contact::refit_on_floor(k.q, up, &contacts);
+            // An upright plane off the wall directions whose contact line turns it further than a
+            // refit may: plane MVS turned its azimuth (seed-5 far walls 30–35° off).
+            let turned = (!k.held && refit.is_none_or(|f| f.line.is_none()))
+                .then(|| on_floor_line(k, TURNED_MAX_RESIDUAL))
+                .flatten()
+                .filter(|(_, _, line_n)| {
+                    line_n.dot(k.q.normalize_or_zero()).abs() > TURNED_MAX_DEG.to_radians().cos()
+                });
+            if let Some((q, held, line_n)) = turned {
+                k.q = q;
+                k.held = held;
+                k.contact_normal = Some(line_n);
+            } else if let Some(f) = refit {
                 k.contact_normal = f.line.and_then(|l| l.try_normalize());
                 // A plane held to the wall directions keeps its normal; only its distance
                 // moves.
@@ -1323,6 +1399,49 @@ mod tests {
         (stream, config)
     }
 
+    #[test]
+    fn the_weighted_median_is_where_half_the_weight_is_reached() {
+        assert_eq!(
+            weighted_median(vec![(10.0, 5.0), (1.0, 1.0), (2.0, 1.0)]),
+            Some(10.0)
+        );
+        assert_eq!(
+            weighted_median(vec![(3.0, 2.0), (1.0, 1.0), (2.0, 1.0)]),
+            Some(2.0)
+        );
+        assert_eq!(weighted_median(vec![(1.0, 0.0)]), None);
+        assert_eq!(weighted_median(Vec::new()), None);
+    }
+
+    /// The floor of [`level_surface`] whose two far rows (grid rows 7–8, 15 and 9 m away) are
+    /// matched 5 % too far: the pooled plane leans towards them, the stream's floor height comes
+    /// from the near rows and stays exact.
+    #[test]
+    fn the_stream_floor_height_comes_from_the_near_floor() {
+        let config = ReconstructConfig {
+            world_up: Some([0.0, 0.0, 1.0]),
+            ..Default::default()
+        };
+        let mut stream = Reconstructor::new(config);
+        for id in 0..3 {
+            let (frame, det, mut mvs) = level_surface(id, 0.0);
+            mvs.planes_work = Raster::from_fn(16, 12, |x, y| {
+                let p = *mvs.planes_work.get(x, y);
+                let bias = if y < 9 { 0.95 } else { 1.0 };
+                p.map(|v| v * bias)
+            });
+            let rec = stream.reconstruct(&frame, &det, &mvs);
+            assert_eq!(rec.planes.len(), 1);
+            let pooled_height = 1.0 / rec.planes[0].plane.p.length();
+            assert!(
+                (pooled_height - 1.5).abs() > 0.005,
+                "the pooled plane is not biased: {pooled_height} m"
+            );
+        }
+        let floor = stream.floor.floor(DVec3::Z).unwrap();
+        assert!(floor.abs() < 1e-6, "stream floor at {floor} m");
+    }
+
     /// A table top filling the view is the frame's lowest surface; on its own it is taken for the
     /// floor, after a stream has seen the floor it is a table.
     #[test]
@@ -1424,6 +1543,93 @@ mod tests {
         );
         let q = -upright[0].plane.p;
         let angle = q.angle_between(wall.as_dvec3()).to_degrees();
+        assert!(angle < 0.5, "normal off by {angle}°");
+        assert!(
+            (1.0 / q.length() - 3.0).abs() < 0.05,
+            "{} m",
+            1.0 / q.length()
+        );
+    }
+
+    /// A wall 3 m ahead (grid columns 24–39, ±0.8 m) whose MVS planes are exact but turned 30° in
+    /// azimuth about its foot, standing on a matched floor: on its own it keeps the turned plane;
+    /// in a stream that has seen the floor it takes the plane of its floor line, a turn beyond
+    /// what a refit may make.
+    #[test]
+    fn an_upright_plane_turned_by_plane_mvs_takes_the_plane_of_its_floor_line() {
+        let (mut stream, config) = stream_that_has_seen_the_floor();
+        let k = Intrinsics::new(120.0, 120.0, 127.5, 95.5, 256, 192).unwrap();
+        let pose = Pose {
+            rotation: glam::DMat3::from_cols(DVec3::X, DVec3::NEG_Z, DVec3::Y),
+            translation: DVec3::new(0.0, 0.0, 1.5),
+        };
+        let frame = PosedFrame::new(3, 0, image::RgbImage::new(256, 192), None, k, pose).unwrap();
+        let (gw, gh) = (64u32, 48u32);
+        // As in the non-planar test, the wall's bottom row (38) borders the floor 3 m away.
+        let (wall_rows, wall_cols) = (0..39u32, 24..40u32);
+        let on_wall = |x: u32, y: u32| wall_rows.contains(&y) && wall_cols.contains(&x);
+        let turn = 30f64.to_radians();
+        let turned = (DVec3::new(turn.sin(), 0.0, turn.cos()) / (3.0 * turn.cos())).as_vec3();
+        let floor = Vec3::new(0.0, 1.0 / 1.5, 0.0);
+        let instance = |mask: Raster<bool>, bbox: [u32; 4]| PlaneInstance {
+            bbox,
+            score: 0.9,
+            soft: Raster::from_fn(gw, gh, |x, y| if *mask.get(x, y) { 1.0 } else { 0.0 }),
+            mask,
+            class: None,
+        };
+        let det = Detections {
+            frame_id: 3,
+            scale: 4,
+            labels: Raster::from_fn(gw, gh, |x, y| {
+                if on_wall(x, y) {
+                    0
+                } else if y >= 39 {
+                    1
+                } else {
+                    2
+                }
+            }),
+            instances: vec![
+                instance(Raster::from_fn(gw, gh, on_wall), [96, 0, 160, 156]),
+                instance(Raster::from_fn(gw, gh, |_, y| y >= 39), [0, 156, 256, 192]),
+            ],
+        };
+        let mvs = MvsOutput {
+            frame_id: 3,
+            work_intrinsics: k.downscaled(4),
+            planes_work: Raster::from_fn(gw, gh, |_, y| {
+                (-if y < 39 { turned } else { floor }).to_array()
+            }),
+            confidence_work: Raster::filled(gw, gh, 1.0),
+            matchability_work: Raster::filled(gw, gh, 0.4),
+            depth: Raster::filled(256, 192, 2.0),
+            timings: Default::default(),
+        };
+        let wall_of = |rec: &Reconstruction| -> DVec3 {
+            let walls: Vec<DVec3> = rec
+                .planes
+                .iter()
+                .filter(|p| p.class != PlaneClass::Floor)
+                .map(|p| -p.plane.p)
+                .collect();
+            assert_eq!(
+                walls.len(),
+                1,
+                "{:?}",
+                rec.planes.iter().map(|p| p.class).collect::<Vec<_>>()
+            );
+            walls[0]
+        };
+        let fronto = DVec3::Z;
+        let alone = wall_of(&reconstruct(&frame, &det, &mvs, &config));
+        let angle = alone.angle_between(fronto).to_degrees();
+        assert!(
+            (angle - 30.0).abs() < 0.5,
+            "alone: normal {angle}° off the wall"
+        );
+        let q = wall_of(&stream.reconstruct(&frame, &det, &mvs));
+        let angle = q.angle_between(fronto).to_degrees();
         assert!(angle < 0.5, "normal off by {angle}°");
         assert!(
             (1.0 / q.length() - 3.0).abs() < 0.05,
