@@ -1331,6 +1331,56 @@ mod tests {
         assert_eq!(out.len(), 2);
     }
 
+    /// A camera 1.5 m above the floor of a z-up world, looking level along +y.
+    fn level_camera() -> Pose {
+        Pose {
+            rotation: glam::DMat3::from_cols(DVec3::X, DVec3::NEG_Z, DVec3::Y),
+            translation: DVec3::new(0.0, 0.0, 1.5),
+        }
+    }
+
+    /// Frame 3 of the floor-line tests: 256 × 192 (a 64 × 48 detector grid, grid focal length
+    /// 30) from [`level_camera`].
+    fn floor_line_frame() -> PosedFrame {
+        let k = Intrinsics::new(120.0, 120.0, 127.5, 95.5, 256, 192).unwrap();
+        PosedFrame::new(
+            3,
+            0,
+            image::RgbImage::new(256, 192),
+            None,
+            k,
+            level_camera(),
+        )
+        .unwrap()
+    }
+
+    /// A detector instance with its soft mask equal to `mask`.
+    fn instance_of(mask: Raster<bool>, bbox: [u32; 4]) -> PlaneInstance {
+        let (w, h) = mask.size();
+        PlaneInstance {
+            bbox,
+            score: 0.9,
+            soft: Raster::from_fn(w, h, |x, y| if *mask.get(x, y) { 1.0 } else { 0.0 }),
+            mask,
+            class: None,
+        }
+    }
+
+    /// The MVS output of [`floor_line_frame`] whose grid pixel (x, y) lies on the plane
+    /// `q(x, y)` (`qᵀX = 1`), every pixel confident and matched.
+    fn floor_line_mvs(frame: &PosedFrame, q: impl Fn(u32, u32) -> Vec3) -> MvsOutput {
+        let (gw, gh) = (64, 48);
+        MvsOutput {
+            frame_id: frame.id,
+            work_intrinsics: frame.intrinsics.downscaled(4),
+            planes_work: Raster::from_fn(gw, gh, |x, y| (-q(x, y)).to_array()),
+            confidence_work: Raster::filled(gw, gh, 1.0),
+            matchability_work: Raster::filled(gw, gh, 0.4),
+            depth: Raster::filled(256, 192, 2.0),
+            timings: Default::default(),
+        }
+    }
+
     /// A frame of a camera 1.5 m above the floor of a z-up world, looking level along +y, whose
     /// lower image half (a 16 × 12 detector grid, rows 7–11) is one region on a horizontal
     /// surface `height` m above the floor, matched exactly.
@@ -1344,11 +1394,8 @@ mod tests {
         regions: &[(f64, std::ops::Range<u32>)],
     ) -> (PosedFrame, Detections, MvsOutput) {
         let k = blank_wall_intrinsics();
-        let pose = Pose {
-            rotation: glam::DMat3::from_cols(DVec3::X, DVec3::NEG_Z, DVec3::Y),
-            translation: DVec3::new(0.0, 0.0, 1.5),
-        };
-        let frame = PosedFrame::new(id, 0, image::RgbImage::new(64, 48), None, k, pose).unwrap();
+        let frame =
+            PosedFrame::new(id, 0, image::RgbImage::new(64, 48), None, k, level_camera()).unwrap();
         let (gw, gh) = (16, 12);
         let region_of = |y: u32| regions.iter().position(|(_, rows)| rows.contains(&y));
         // Camera y points down.
@@ -1484,24 +1531,16 @@ mod tests {
     #[test]
     fn a_non_planar_region_standing_on_the_floor_takes_the_plane_of_its_floor_line() {
         let (mut stream, config) = stream_that_has_seen_the_floor();
-        let k = Intrinsics::new(120.0, 120.0, 127.5, 95.5, 256, 192).unwrap();
-        let pose = Pose {
-            rotation: glam::DMat3::from_cols(DVec3::X, DVec3::NEG_Z, DVec3::Y),
-            translation: DVec3::new(0.0, 0.0, 1.5),
-        };
-        let frame = PosedFrame::new(3, 0, image::RgbImage::new(256, 192), None, k, pose).unwrap();
+        let frame = floor_line_frame();
         let (gw, gh) = (64u32, 48u32);
         // Grid rows from 39 on are floor: the boundary ray at row 38.5 is 15 grid pixels below
         // the centre row 23.5 (grid focal length 30), so it meets the floor 1.5·30/15 = 3 m away.
         let wall_rows = 0..39u32;
         let wall = Vec3::new(0.0, 0.0, 1.0 / 3.0);
         let floor = Vec3::new(0.0, 1.0 / 1.5, 0.0);
-        let instance = |rows: std::ops::Range<u32>| PlaneInstance {
-            bbox: [0, rows.start * 4, 256, rows.end * 4],
-            score: 0.9,
-            mask: Raster::from_fn(gw, gh, |_, y| rows.contains(&y)),
-            soft: Raster::from_fn(gw, gh, |_, y| if rows.contains(&y) { 1.0 } else { 0.0 }),
-            class: None,
+        let instance = |rows: std::ops::Range<u32>| {
+            let bbox = [0, rows.start * 4, 256, rows.end * 4];
+            instance_of(Raster::from_fn(gw, gh, |_, y| rows.contains(&y)), bbox)
         };
         let det = Detections {
             frame_id: 3,
@@ -1509,22 +1548,13 @@ mod tests {
             labels: Raster::from_fn(gw, gh, |_, y| u32::from(!wall_rows.contains(&y))),
             instances: vec![instance(wall_rows.clone()), instance(39..48)],
         };
-        let mvs = MvsOutput {
-            frame_id: 3,
-            work_intrinsics: k.downscaled(4),
-            planes_work: Raster::from_fn(gw, gh, |x, y| {
-                let q = if wall_rows.contains(&y) {
-                    wall * if (x * 7 + y * 3) % 4 < 2 { 1.15 } else { 0.85 }
-                } else {
-                    floor
-                };
-                (-q).to_array()
-            }),
-            confidence_work: Raster::filled(gw, gh, 1.0),
-            matchability_work: Raster::filled(gw, gh, 0.4),
-            depth: Raster::filled(256, 192, 2.0),
-            timings: Default::default(),
-        };
+        let mvs = floor_line_mvs(&frame, |x, y| {
+            if wall_rows.contains(&y) {
+                wall * if (x * 7 + y * 3) % 4 < 2 { 1.15 } else { 0.85 }
+            } else {
+                floor
+            }
+        });
         let alone = reconstruct(&frame, &det, &mvs, &config);
         assert_eq!(alone.planes.len(), 1, "only the floor");
         assert_eq!(alone.rejected_nonplanar, 1);
@@ -1551,19 +1581,14 @@ mod tests {
         );
     }
 
-    /// A wall 3 m ahead (grid columns 24–39, ±0.8 m) whose MVS planes are exact but turned 30° in
+    /// A wall 3 m ahead (grid columns 24–39, ±0.75 m) whose MVS planes are exact but turned 30° in
     /// azimuth about its foot, standing on a matched floor: on its own it keeps the turned plane;
     /// in a stream that has seen the floor it takes the plane of its floor line, a turn beyond
     /// what a refit may make.
     #[test]
     fn an_upright_plane_turned_by_plane_mvs_takes_the_plane_of_its_floor_line() {
         let (mut stream, config) = stream_that_has_seen_the_floor();
-        let k = Intrinsics::new(120.0, 120.0, 127.5, 95.5, 256, 192).unwrap();
-        let pose = Pose {
-            rotation: glam::DMat3::from_cols(DVec3::X, DVec3::NEG_Z, DVec3::Y),
-            translation: DVec3::new(0.0, 0.0, 1.5),
-        };
-        let frame = PosedFrame::new(3, 0, image::RgbImage::new(256, 192), None, k, pose).unwrap();
+        let frame = floor_line_frame();
         let (gw, gh) = (64u32, 48u32);
         // As in the non-planar test, the wall's bottom row (38) borders the floor 3 m away.
         let (wall_rows, wall_cols) = (0..39u32, 24..40u32);
@@ -1571,13 +1596,6 @@ mod tests {
         let turn = 30f64.to_radians();
         let turned = (DVec3::new(turn.sin(), 0.0, turn.cos()) / (3.0 * turn.cos())).as_vec3();
         let floor = Vec3::new(0.0, 1.0 / 1.5, 0.0);
-        let instance = |mask: Raster<bool>, bbox: [u32; 4]| PlaneInstance {
-            bbox,
-            score: 0.9,
-            soft: Raster::from_fn(gw, gh, |x, y| if *mask.get(x, y) { 1.0 } else { 0.0 }),
-            mask,
-            class: None,
-        };
         let det = Detections {
             frame_id: 3,
             scale: 4,
@@ -1591,21 +1609,11 @@ mod tests {
                 }
             }),
             instances: vec![
-                instance(Raster::from_fn(gw, gh, on_wall), [96, 0, 160, 156]),
-                instance(Raster::from_fn(gw, gh, |_, y| y >= 39), [0, 156, 256, 192]),
+                instance_of(Raster::from_fn(gw, gh, on_wall), [96, 0, 160, 156]),
+                instance_of(Raster::from_fn(gw, gh, |_, y| y >= 39), [0, 156, 256, 192]),
             ],
         };
-        let mvs = MvsOutput {
-            frame_id: 3,
-            work_intrinsics: k.downscaled(4),
-            planes_work: Raster::from_fn(gw, gh, |_, y| {
-                (-if y < 39 { turned } else { floor }).to_array()
-            }),
-            confidence_work: Raster::filled(gw, gh, 1.0),
-            matchability_work: Raster::filled(gw, gh, 0.4),
-            depth: Raster::filled(256, 192, 2.0),
-            timings: Default::default(),
-        };
+        let mvs = floor_line_mvs(&frame, |_, y| if y < 39 { turned } else { floor });
         let wall_of = |rec: &Reconstruction| -> DVec3 {
             let walls: Vec<DVec3> = rec
                 .planes
