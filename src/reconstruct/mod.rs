@@ -300,8 +300,8 @@ struct Candidate {
     /// The σ-weighted least-squares plane through the inverse depths of the pixels with σ > 0.5.
     fit: PlaneFit,
     colour: DVec3,
-    colour_n: f64,
-    centroid: DVec3,
+    /// Its pixels on the detector grid (`colour` sums their colours).
+    pixels: f64,
     members: Vec<usize>,
 }
 
@@ -312,8 +312,7 @@ impl Candidate {
             s: 0.0,
             fit: PlaneFit::EMPTY,
             colour: DVec3::ZERO,
-            colour_n: 0.0,
-            centroid: DVec3::ZERO,
+            pixels: 0.0,
             members: Vec::new(),
         }
     }
@@ -351,8 +350,7 @@ impl Candidate {
         self.s += other.s;
         self.fit = self.fit.merged(other.fit);
         self.colour += other.colour;
-        self.colour_n += other.colour_n;
-        self.centroid += other.centroid;
+        self.pixels += other.pixels;
         self.members.extend(other.members);
     }
 }
@@ -506,13 +504,12 @@ fn reconstruct_with_up(
                 }
                 let sigma = f64::from(*inst.soft.get(x, y));
                 let c = &mut cands[k];
-                c.centroid += DVec3::new(f64::from(x), f64::from(y), 1.0);
+                c.pixels += 1.0;
                 let p = frame.rgb.get_pixel(
                     (x * det.scale).min(frame.rgb.width() - 1),
                     (y * det.scale).min(frame.rgb.height() - 1),
                 );
                 c.colour += DVec3::new(f64::from(p.0[0]), f64::from(p.0[1]), f64::from(p.0[2]));
-                c.colour_n += 1.0;
                 if sigma > 0.5 {
                     let sigma = if reliable_at(x, y) {
                         sigma
@@ -602,7 +599,7 @@ fn reconstruct_with_up(
                 }
                 let cos = ca.q().normalize_or_zero().dot(cb.q().normalize_or_zero());
                 let colour =
-                    (ca.colour / ca.colour_n.max(1.0) - cb.colour / cb.colour_n.max(1.0)).length();
+                    (ca.colour / ca.pixels.max(1.0) - cb.colour / cb.pixels.max(1.0)).length();
                 let union = Candidate {
                     sq: ca.sq + cb.sq,
                     s: ca.s + cb.s,
@@ -726,7 +723,7 @@ fn reconstruct_with_up(
             mask,
             residual,
             area,
-            colour: c.colour / c.colour_n.max(1.0),
+            colour: c.colour / c.pixels.max(1.0),
             bbox,
         });
     }
