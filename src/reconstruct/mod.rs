@@ -826,12 +826,13 @@ fn reconstruct_with_up(
             let refit = contact::refit_on_floor(k.q, up, &contacts);
             // An upright plane off the wall directions whose contact line turns it further than a
             // refit may: plane MVS turned its azimuth (seed-5 far walls 30–35° off).
-            let turned = (!k.held && refit.is_none_or(|f| f.line.is_none()))
-                .then(|| on_floor_line(k, TURNED_MAX_RESIDUAL))
-                .flatten()
-                .filter(|(_, _, line_n)| {
+            let turned = if !k.held && refit.is_none_or(|f| f.line.is_none()) {
+                on_floor_line(k, TURNED_MAX_RESIDUAL).filter(|(_, _, line_n)| {
                     line_n.dot(k.q.normalize_or_zero()).abs() > TURNED_MAX_DEG.to_radians().cos()
-                });
+                })
+            } else {
+                None
+            };
             if let Some((q, held, line_n)) = turned {
                 k.q = q;
                 k.held = held;
