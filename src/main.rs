@@ -570,8 +570,20 @@ fn run(cli: Cli) -> Result<ExitCode> {
                             ),
                             None => "no map plane over it within the angle gate".to_string(),
                         };
+                        let s = &g.sightings;
+                        let sighted = match (s.median_offset_m, s.median_angle_deg) {
+                            (Some(off), Some(angle)) => format!(
+                                "sighted in {} frames, {} within {:.0} cm (median {:.3} m off, {:.1}°)",
+                                s.frames,
+                                s.frames_in_gate,
+                                planemvs::eval::map::MATCH_OFFSET_M * 100.0,
+                                off,
+                                angle
+                            ),
+                            _ => "never sighted by a frame's planes".to_string(),
+                        };
                         println!(
-                            "map missed       GT {} {} {:.2} m² (seen {:.2} m² in {} frames): {nearest}",
+                            "map missed       GT {} {} {:.2} m² (seen {:.2} m² in {} frames; {sighted}): {nearest}",
                             g.id,
                             g.class.name(),
                             g.area_m2,

@@ -14,7 +14,8 @@ use planemvs::synth::{SynthConfig, SynthSequence};
 /// depth³ weights and observations out to 7 m: precision 1.0 with 6 planes, recall 9/18, normal
 /// 0.07°, offset 2.6 cm, F-score 0.79; with the stream floor from near points and turned upright
 /// planes taking their contact line: precision 1.0 with 6 planes, recall 9/18, normal 0.07°,
-/// offset 1.6 cm, F-score 0.84), with margin for run-to-run float
+/// offset 1.6 cm, F-score 0.84; 2026-12-18, with dormant tentative planes: precision 1.0, recall
+/// 9/18, normal 0.07°, offset 1.7 cm, F-score 0.84), with margin for run-to-run float
 /// differences: the map is sparse, but what it holds is right.
 #[test]
 fn a_300_frame_room_fuses_into_accurate_planes() {
@@ -53,5 +54,19 @@ fn a_300_frame_room_fuses_into_accurate_planes() {
         if let Some(n) = g.nearest.filter(|n| n.confirmed) {
             assert!(g.matched.is_none() && n.offset_m >= 0.05, "{g:?}");
         }
+        // Sightings: within the gates that define them.
+        let s = &g.sightings;
+        assert!(s.frames_in_gate <= s.frames, "{g:?}");
+        assert_eq!(s.median_offset_m.is_some(), s.frames > 0, "{g:?}");
+        assert!(s.median_offset_m.is_none_or(|d| d < 0.25), "{g:?}");
+        assert!(s.median_angle_deg.is_none_or(|a| a < 10.0), "{g:?}");
     }
+    // The floor is the best-seen plane: most frames' planes sight it within 5 cm (measured 201 of
+    // the 300 frames, 2026-12-18).
+    let floor = m
+        .planes
+        .iter()
+        .find(|g| g.class == planemvs::classes::PlaneClass::Floor)
+        .expect("a floor");
+    assert!(floor.sightings.frames_in_gate >= 150, "{floor:?}");
 }

@@ -16,7 +16,8 @@
 //!   the projected pixel is its plane and the GT depth agrees within 3 %).
 //! - **Per GT plane** (`planes`): its match, or, for a miss, the nearest plane left in the map
 //!   (tentative ones included), so a miss reads as never confirmed, fused too far off, or nothing
-//!   there at all.
+//!   there at all; and how the per-frame observations fed to fusion saw it (`sightings`), so a miss
+//!   reads as "the frames never found it" or "the frames found it and fusion lost it".
 //! - **Per unmatched fused plane** (`unmatched`): what each false plane is (class, sightings, area,
 //!   viewing depth, normal uncertainty, the angle from its normal to the nearest GT normal) and
 //!   the GT plane nearest to it within the angle gate, so a false plane reads as "a wall fused 8 cm
@@ -45,6 +46,11 @@ pub const FSCORE_M: f64 = 0.05;
 const GT_STEP_M: f64 = 0.025;
 /// A GT plane counts as seen in a frame when it covers at least this many pixels.
 const SEEN_MIN_PIXELS: usize = 300;
+/// An observation's point counts as over a GT plane within this distance of it, m (the slab keeps
+/// a table top from sighting the floor below it).
+pub const SIGHTING_SLAB_M: f64 = 0.25;
+/// Points of an observation tested for sighting (evenly strided).
+const SIGHTING_SAMPLES: usize = 256;
 /// Distances are capped here (a fused plane with no GT anywhere near is off by "a lot", not ∞).
 const DISTANCE_CAP_M: f64 = 1.0;
 
@@ -71,6 +77,23 @@ pub struct GtPlaneOutcome {
     /// and removed ones are gone), the one within the angle gate over its polygon with the
     /// smallest offset.
     pub nearest: Option<PlaneMatch>,
+    /// How the per-frame observations saw it.
+    pub sightings: Sightings,
+}
+
+/// The per-frame observations of one GT plane: an observation sights it when at least half of its
+/// points lie over the GT polygon within [`SIGHTING_SLAB_M`] of the plane and its normal is within
+/// the match angle; a frame counts once, with its best (smallest-offset) sighting.
+#[derive(Debug, Clone, Default, Serialize, PartialEq)]
+pub struct Sightings {
+    /// Frames with a sighting.
+    pub frames: usize,
+    /// Frames whose best sighting is also within the match offset (mean point distance).
+    pub frames_in_gate: usize,
+    /// Median over those frames of the best sighting's mean point distance to the GT plane, m.
+    pub median_offset_m: Option<f64>,
+    /// Median over those frames of the best sighting's normal angle, degrees.
+    pub median_angle_deg: Option<f64>,
 }
 
 /// A map plane against one GT plane.
@@ -179,6 +202,8 @@ struct GtSampled {
     points: Vec<DVec3>,
     observed: Vec<bool>,
     frames_seen: usize,
+    /// Per frame with a sighting: the best one's (offset m, angle degrees).
+    sightings: Vec<(f64, f64)>,
 }
 
 /// Ground truth of the map evaluation, accumulated frame by frame.
@@ -233,6 +258,7 @@ impl MapGroundTruth {
                 observed: vec![false; points.len()],
                 points,
                 frames_seen: 0,
+                sightings: Vec::new(),
             });
         }
         Self { planes: out, by_id }
@@ -284,6 +310,41 @@ impl MapGroundTruth {
             }
         }
     }
+}
+
+impl MapGroundTruth {
+    /// Records which GT planes one frame's observations sighted (see [`Sightings`]).
+    pub fn observe_sightings(&mut self, observations: &[crate::fusion::PlaneObservation]) {
+        for g in &mut self.planes {
+            let best = observations
+                .iter()
+                .filter_map(|o| sighting(g, o))
+                .min_by(|a, b| a.0.total_cmp(&b.0));
+            if let Some(b) = best {
+                g.sightings.push(b);
+            }
+        }
+    }
+}
+
+/// One observation against one GT plane: `(mean point distance m, normal angle degrees)` where it
+/// sights the plane.
+fn sighting(g: &GtSampled, o: &crate::fusion::PlaneObservation) -> Option<(f64, f64)> {
+    let angle_deg = axis_angle_deg(g.normal, o.plane.normal);
+    if angle_deg >= MATCH_ANGLE_DEG || o.points.is_empty() {
+        return None;
+    }
+    let step = o.points.len().div_ceil(SIGHTING_SAMPLES);
+    let (mut over, mut sum, mut n) = (0usize, 0.0, 0usize);
+    for p in o.points.iter().step_by(step) {
+        n += 1;
+        let d = (*p - g.basis.origin).dot(g.normal).abs();
+        if d < SIGHTING_SLAB_M && crate::fusion::extent::point_in_ring(g.basis.to_2d(*p), &g.ring) {
+            over += 1;
+            sum += d;
+        }
+    }
+    (2 * over >= n).then(|| (sum / over as f64, angle_deg))
 }
 
 /// A uniform hash grid over points for nearest-neighbour distances.
@@ -524,6 +585,20 @@ pub fn evaluate_map(gt: &MapGroundTruth, map: &PlaneMap) -> MapReport {
             in_recall,
             matched,
             nearest,
+            sightings: Sightings {
+                frames: g.sightings.len(),
+                frames_in_gate: g
+                    .sightings
+                    .iter()
+                    .filter(|(d, _)| *d < MATCH_OFFSET_M)
+                    .count(),
+                median_offset_m: crate::reconstruct::median(
+                    g.sightings.iter().map(|s| s.0).collect(),
+                ),
+                median_angle_deg: crate::reconstruct::median(
+                    g.sightings.iter().map(|s| s.1).collect(),
+                ),
+            },
         });
         if let (true, Some((b, _))) = (in_recall, best) {
             gt_matched += 1;
@@ -671,9 +746,9 @@ mod tests {
         }
     }
 
-    #[test]
-    fn false_planes_are_reported_with_the_gt_plane_nearest_to_them() {
-        let wall = GtPlane {
+    /// The GT wall the sightings above see: the 2 × 2 m square of `y = 2`.
+    fn square_wall() -> GtPlane {
+        GtPlane {
             id: 3,
             class: PlaneClass::Wall,
             normal: [0.0, -1.0, 0.0],
@@ -684,7 +759,38 @@ mod tests {
                 [2.0, 2.0, 2.0],
                 [0.0, 2.0, 2.0],
             ],
+        }
+    }
+
+    #[test]
+    fn per_frame_sightings_count_frames_and_their_best_offset() {
+        let mut gt = MapGroundTruth::new(&[square_wall()]);
+        let beside = |frame: u64| {
+            let mut o = sighting(frame, 0.0, 0.0);
+            o.points.iter_mut().for_each(|p| p.x += 2.5);
+            o
         };
+        // Frame 0: on the wall and 3 cm off (the best counts); frame 1: 10 cm off; frame 2: turned
+        // 15° (beyond the angle gate); frame 3: 40 cm off (beyond the slab); frame 4: beside the
+        // polygon; frame 5: nothing.
+        gt.observe_sightings(&[sighting(0, 0.0, 0.03), sighting(0, 0.0, 0.0)]);
+        gt.observe_sightings(&[sighting(1, 0.0, 0.1)]);
+        gt.observe_sightings(&[sighting(2, 15.0, 0.0)]);
+        gt.observe_sightings(&[sighting(3, 0.0, 0.4)]);
+        gt.observe_sightings(&[beside(4)]);
+        gt.observe_sightings(&[]);
+        let m = evaluate_map(&gt, &PlaneMap::new(FusionConfig::default()));
+        let s = &m.planes[0].sightings;
+        assert_eq!((s.frames, s.frames_in_gate), (2, 1), "{s:?}");
+        // The median of {0, 0.1} is the upper one.
+        let offset = s.median_offset_m.expect("sighted");
+        assert!((offset - 0.1).abs() < 1e-9, "{offset}");
+        assert!(s.median_angle_deg.is_some_and(|a| a < 1e-6), "{s:?}");
+    }
+
+    #[test]
+    fn false_planes_are_reported_with_the_gt_plane_nearest_to_them() {
+        let wall = square_wall();
         let mut gt = MapGroundTruth::new(std::slice::from_ref(&wall));
         gt.planes[0].frames_seen = 20;
         gt.planes[0].observed.iter_mut().for_each(|o| *o = true);

@@ -261,8 +261,13 @@ pub fn evaluate(
                     detect_ms += t0.elapsed().as_secs_f64() * 1e3;
                     if with_map {
                         let t1 = std::time::Instant::now();
-                        map.fuse_frame(&target, &rec, &out.depth, &observe_config);
+                        let observations =
+                            crate::fusion::observe(&target, &rec, &out.depth, &observe_config);
+                        map.fuse_observed(&target, &observations, &out.depth);
                         fuse_ms += t1.elapsed().as_secs_f64() * 1e3;
+                        if let Some(m) = map_gt.as_mut() {
+                            m.observe_sightings(&observations);
+                        }
                     }
                     if let Some(gt_depth) = &target.depth {
                         acc_final.add(depth_metrics(

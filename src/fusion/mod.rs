@@ -93,8 +93,17 @@ pub struct FusionConfig {
     /// 0.810 → 0.879 at recall 0.489; counting only certain observations for every plane gave
     /// 0.929 but lost a seed-5 sofa face, recall 0.475). 1 turns it off.
     pub confirm_slanted_factor: f64,
-    /// A tentative plane unseen for this many frames is removed.
+    /// A tentative plane unseen for this many frames is removed …
     pub tentative_ttl_frames: u64,
+    /// … unless it has `confirm_observations` sightings and a usual orientation (level, or
+    /// upright along the wall directions: it waits only for the camera travel): then it is
+    /// removed after this many frames unseen. A surface seen
+    /// often from one spot is confirmed when the camera comes back from elsewhere: on the seed-7
+    /// 300-frame room a sofa back sighted 17 times in frames 2–29 from cameras too close together
+    /// expired at frame 59 and was sighted again in frames 218–236 from 5 m. By default 300 (four
+    /// 300-frame rooms: map precision / recall / F-score 0.938 / 0.533 / 0.813 → 0.938 / 0.547 /
+    /// 0.813). Bounds the memory of such planes as `tentative_ttl_frames` does for the rest.
+    pub dormant_ttl_frames: u64,
     /// Visibility check: a plane cell counts as seen through when a frame's measured depth at its
     /// pixel is beyond the plane by more than this relative difference.
     pub see_through_rel: f64,
@@ -173,6 +182,7 @@ impl Default for FusionConfig {
             confirm_parallax: 0.2,
             confirm_slanted_factor: 2.0,
             tentative_ttl_frames: 30,
+            dormant_ttl_frames: 300,
             see_through_rel: 0.25,
             see_support_rel: 0.05,
             see_through_frames: 5,
@@ -746,18 +756,17 @@ impl PlaneMap {
         }
     }
 
-    /// Whether a tentative plane has been seen often enough from cameras far enough apart. A plane
-    /// neither level nor upright (world up known) needs `confirm_slanted_factor` times both; one
-    /// upright but off the wall directions `axis` (where known) that many times the sightings.
-    /// For both only the certain sightings count.
-    fn has_confirming_evidence(
+    /// Whether a plane's orientation is unusual for indoors, as `(slanted, off_axis)`: neither
+    /// level nor upright (world up known), or upright but off the wall directions `axis` (where
+    /// known).
+    fn unusual_orientation(
         config: &FusionConfig,
         plane: &GlobalPlane,
         axis: Option<DVec3>,
-    ) -> bool {
+    ) -> (bool, bool) {
         let snap = config.gravity_snap_deg.to_radians();
         let n = plane.plane.normal;
-        let (slanted, off_axis) = match plane.up.filter(|_| snap > 0.0) {
+        match plane.up.filter(|_| snap > 0.0) {
             None => (false, false),
             Some(up) => match gravity_hold(n.dot(up), snap) {
                 GravityHold::Slanted => (true, false),
@@ -773,7 +782,19 @@ impl PlaneMap {
                 ),
                 GravityHold::Level => (false, false),
             },
-        };
+        }
+    }
+
+    /// Whether a tentative plane has been seen often enough from cameras far enough apart. A plane
+    /// of an unusual orientation ([`Self::unusual_orientation`]) needs `confirm_slanted_factor`
+    /// times the sightings, and a slanted one that many times the camera travel too. For both
+    /// only the certain sightings count.
+    fn has_confirming_evidence(
+        config: &FusionConfig,
+        plane: &GlobalPlane,
+        axis: Option<DVec3>,
+    ) -> bool {
+        let (slanted, off_axis) = Self::unusual_orientation(config, plane, axis);
         let factor = |applies: bool| {
             if applies {
                 config.confirm_slanted_factor
@@ -824,7 +845,19 @@ impl PlaneMap {
         pixel_depth: &crate::raster::DepthMap,
         observe_config: &ObserveConfig,
     ) -> IntegrateOutcome {
-        let mut outcome = self.integrate(&observe(frame, rec, pixel_depth, observe_config));
+        let observations = observe(frame, rec, pixel_depth, observe_config);
+        self.fuse_observed(frame, &observations, pixel_depth)
+    }
+
+    /// [`Self::fuse_frame`] from observations already made (by [`observe`] on the same frame), for
+    /// a caller that also inspects them.
+    pub fn fuse_observed(
+        &mut self,
+        frame: &crate::frame::PosedFrame,
+        observations: &[PlaneObservation],
+        pixel_depth: &crate::raster::DepthMap,
+    ) -> IntegrateOutcome {
+        let mut outcome = self.integrate(observations);
         outcome.events.extend(self.check_visibility(&DepthView {
             world_from_cam: &frame.world_from_cam,
             intrinsics: &frame.intrinsics,
@@ -1334,6 +1367,15 @@ impl PlaneMap {
                 self.expiry.push_back((p.last_frame, id));
                 continue;
             }
+            if p.observations >= self.config.confirm_observations
+                && p.last_frame + self.config.dormant_ttl_frames > self.frames
+                && Self::unusual_orientation(&self.config, p, self.manhattan) == (false, false)
+            {
+                // Dormant (seen often, waiting for a view from elsewhere): check again one ttl
+                // from now, which keeps the queue in order.
+                self.expiry.push_back((self.frames, id));
+                continue;
+            }
             self.remove(id);
             events.push(MapEvent::Removed {
                 id,
@@ -1816,6 +1858,50 @@ mod tests {
         );
         assert!(map.is_empty());
         assert!(map.index.is_empty());
+    }
+
+    #[test]
+    fn a_plane_seen_often_from_one_spot_waits_for_a_view_from_elsewhere() {
+        let config = FusionConfig {
+            tentative_ttl_frames: 5,
+            dormant_ttl_frames: 40,
+            ..config()
+        };
+        // Sightings from one camera: never the view span, so never confirmed.
+        let from = |frame: u64, camera: DVec3| PlaneObservation {
+            camera,
+            ..wall(frame, 0.0, 1.0, 0.0)
+        };
+        let run = |sightings: u64, back_at: u64| {
+            let mut map = PlaneMap::new(config);
+            let mut events = Vec::new();
+            for f in 0..sightings {
+                events.extend(map.integrate(&[from(f, DVec3::ZERO)]).events);
+            }
+            for _ in sightings..back_at {
+                events.extend(map.integrate(&[]).events);
+            }
+            events.extend(map.integrate(&[from(back_at, DVec3::X)]).events);
+            (events, map.confirmed_len())
+        };
+        // Three sightings (`confirm_observations`): dormant, confirmed by a view 1 m away 30
+        // frames later.
+        let (events, confirmed) = run(3, 33);
+        assert_eq!(confirmed, 1, "{events:?}");
+        assert!(!events.iter().any(|e| matches!(e, MapEvent::Removed { .. })));
+        // … but not after the dormant ttl: removed, and the late view starts a new plane.
+        let (events, confirmed) = run(3, 60);
+        assert_eq!(confirmed, 0);
+        assert!(events.contains(&MapEvent::Removed {
+            id: 1,
+            confirmed: false
+        }));
+        // Two sightings are not enough to wait: removed one ttl after the last.
+        let (events, _) = run(2, 33);
+        assert!(events.contains(&MapEvent::Removed {
+            id: 1,
+            confirmed: false
+        }));
     }
 
     /// A confirmed 3 m × 2 m wall at y = 2 and a 64×48 camera at (1.5, 0, 1) looking along +y.

@@ -288,7 +288,7 @@ fn weighted_median(mut samples: Vec<(f64, f64)>) -> Option<f64> {
 }
 
 /// The median of `values` (the upper one of an even count), `None` without any.
-fn median(mut values: Vec<f64>) -> Option<f64> {
+pub(crate) fn median(mut values: Vec<f64>) -> Option<f64> {
     let mid = values.len() / 2;
     (!values.is_empty()).then(|| *values.select_nth_unstable_by(mid, f64::total_cmp).1)
 }
