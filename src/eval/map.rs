@@ -90,9 +90,10 @@ pub struct Sightings {
     pub frames: usize,
     /// Frames whose best sighting is also within the match offset (mean point distance).
     pub frames_in_gate: usize,
-    /// Median over those frames of the best sighting's mean point distance to the GT plane, m.
+    /// Median over the frames with a sighting of the best one's mean point distance to the GT
+    /// plane, m (`None` without any).
     pub median_offset_m: Option<f64>,
-    /// Median over those frames of the best sighting's normal angle, degrees.
+    /// Median over the same frames of the best sighting's normal angle, degrees.
     pub median_angle_deg: Option<f64>,
 }
 
@@ -310,9 +311,7 @@ impl MapGroundTruth {
             }
         }
     }
-}
 
-impl MapGroundTruth {
     /// Records which GT planes one frame's observations sighted (see [`Sightings`]).
     pub fn observe_sightings(&mut self, observations: &[crate::fusion::PlaneObservation]) {
         for g in &mut self.planes {

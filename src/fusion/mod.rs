@@ -97,12 +97,14 @@ pub struct FusionConfig {
     pub tentative_ttl_frames: u64,
     /// … unless it has `confirm_observations` sightings and a usual orientation (level, or
     /// upright along the wall directions: it waits only for the camera travel): then it is
-    /// removed after this many frames unseen. A surface seen
-    /// often from one spot is confirmed when the camera comes back from elsewhere: on the seed-7
-    /// 300-frame room a sofa back sighted 17 times in frames 2–29 from cameras too close together
-    /// expired at frame 59 and was sighted again in frames 218–236 from 5 m. By default 300 (four
-    /// 300-frame rooms: map precision / recall / F-score 0.938 / 0.533 / 0.813 → 0.938 / 0.547 /
-    /// 0.813). Bounds the memory of such planes as `tentative_ttl_frames` does for the rest.
+    /// removed after this many frames unseen. A surface seen often from one spot is confirmed
+    /// when the camera comes back from elsewhere: on the seed-7 300-frame room a sofa back
+    /// sighted 17 times in frames 2–29 from cameras too close together expired at frame 59 and
+    /// was sighted again in frames 218–236 from 5 m. By default 300 (four 300-frame rooms: map
+    /// precision / recall / F-score 0.938 / 0.533 / 0.813 → 0.938 / 0.547 / 0.813; without the
+    /// orientation condition a false "floor" 16° off level was confirmed on the in-memory seed-5
+    /// room of `tests/map.rs`). Bounds the memory of such planes as `tentative_ttl_frames` does
+    /// for the rest.
     pub dormant_ttl_frames: u64,
     /// Visibility check: a plane cell counts as seen through when a frame's measured depth at its
     /// pixel is beyond the plane by more than this relative difference.
@@ -1867,23 +1869,25 @@ mod tests {
             dormant_ttl_frames: 40,
             ..config()
         };
-        // Sightings from one camera: never the view span, so never confirmed.
-        let from = |frame: u64, camera: DVec3| PlaneObservation {
+        // Sightings from one camera: never the view span, so never confirmed; `tilt_deg` tilts
+        // the wall (world up +z known).
+        let from = |frame: u64, camera: DVec3, tilt_deg: f64| PlaneObservation {
             camera,
-            ..wall(frame, 0.0, 1.0, 0.0)
+            ..tilted_obs(frame, tilt_deg, Some(DVec3::Z))
         };
-        let run = |sightings: u64, back_at: u64| {
+        let run_tilted = |sightings: u64, back_at: u64, tilt_deg: f64| {
             let mut map = PlaneMap::new(config);
             let mut events = Vec::new();
             for f in 0..sightings {
-                events.extend(map.integrate(&[from(f, DVec3::ZERO)]).events);
+                events.extend(map.integrate(&[from(f, DVec3::ZERO, tilt_deg)]).events);
             }
             for _ in sightings..back_at {
                 events.extend(map.integrate(&[]).events);
             }
-            events.extend(map.integrate(&[from(back_at, DVec3::X)]).events);
+            events.extend(map.integrate(&[from(back_at, DVec3::X, tilt_deg)]).events);
             (events, map.confirmed_len())
         };
+        let run = |sightings: u64, back_at: u64| run_tilted(sightings, back_at, 0.0);
         // Three sightings (`confirm_observations`): dormant, confirmed by a view 1 m away 30
         // frames later.
         let (events, confirmed) = run(3, 33);
@@ -1898,6 +1902,13 @@ mod tests {
         }));
         // Two sightings are not enough to wait: removed one ttl after the last.
         let (events, _) = run(2, 33);
+        assert!(events.contains(&MapEvent::Removed {
+            id: 1,
+            confirmed: false
+        }));
+        // Nor is a slanted plane, whatever its sightings (far-wall MVS errors make such planes).
+        let (events, confirmed) = run_tilted(6, 33, 40.0);
+        assert_eq!(confirmed, 0);
         assert!(events.contains(&MapEvent::Removed {
             id: 1,
             confirmed: false
