@@ -207,6 +207,13 @@ struct GtSampled {
     sightings: Vec<(f64, f64)>,
 }
 
+impl GtSampled {
+    /// Distance of a point to the GT plane, m.
+    fn distance(&self, p: DVec3) -> f64 {
+        (p - self.basis.origin).dot(self.normal).abs()
+    }
+}
+
 /// Ground truth of the map evaluation, accumulated frame by frame.
 pub struct MapGroundTruth {
     planes: Vec<GtSampled>,
@@ -337,7 +344,7 @@ fn sighting(g: &GtSampled, o: &crate::fusion::PlaneObservation) -> Option<(f64, 
     let (mut over, mut sum, mut n) = (0usize, 0.0, 0usize);
     for p in o.points.iter().step_by(step) {
         n += 1;
-        let d = (*p - g.basis.origin).dot(g.normal).abs();
+        let d = g.distance(*p);
         if d < SIGHTING_SLAB_M && crate::fusion::extent::point_in_ring(g.basis.to_2d(*p), &g.ring) {
             over += 1;
             sum += d;
@@ -502,7 +509,7 @@ fn score_pair(g: &GtSampled, f: &Fused) -> Option<PairScore> {
     for c in f.shape.occupied() {
         let x = f.plane.project(f.shape.point_in_cell(c, 0.5, 0.5));
         if crate::fusion::extent::point_in_ring(g.basis.to_2d(x), &g.ring) {
-            sum += (x - g.basis.origin).dot(g.normal).abs();
+            sum += g.distance(x);
             n += 1;
         }
     }

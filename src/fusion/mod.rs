@@ -98,9 +98,9 @@ pub struct FusionConfig {
     /// … unless it has `confirm_observations` sightings and a usual orientation (level, or
     /// upright along the wall directions: it waits only for the camera travel): then it is
     /// removed after this many frames unseen. A surface seen often from one spot is confirmed
-    /// when the camera comes back from elsewhere: on the seed-7 300-frame room a sofa back
-    /// sighted 17 times in frames 2–29 from cameras too close together expired at frame 59 and
-    /// was sighted again in frames 218–236 from 5 m. By default 300 (four 300-frame rooms: map
+    /// when the camera comes back from elsewhere: on the seed-7 300-frame room a sofa back fed 26
+    /// observations in frames 2–26 from cameras too close together expired at frame 59; waiting,
+    /// it takes observations again from frame 218 on, 5 m away, and is confirmed then. By default 300 (four 300-frame rooms: map
     /// precision / recall / F-score 0.938 / 0.533 / 0.813 → 0.938 / 0.547 / 0.813; without the
     /// orientation condition a false "floor" 16° off level was confirmed on the in-memory seed-5
     /// room of `tests/map.rs`). Bounds the memory of such planes as `tentative_ttl_frames` does
