@@ -145,60 +145,198 @@ const LINE_BAND_M: f64 = 0.03;
 /// Candidate lines (through pairs of contact points) tried for the one most points lie on.
 const LINE_CANDIDATES: usize = 32;
 
+/// A line along which contact points meet the floor, in the floor's 2D coordinates.
+#[derive(Debug, Clone)]
+struct FloorLine {
+    /// Unit normal of the line.
+    normal: DVec2,
+    /// Centroid of its points.
+    centre: DVec2,
+    /// Standard deviation of its points along it, metres.
+    spread: f64,
+    /// Indices of its points.
+    inliers: Vec<usize>,
+}
+
+/// The line through a pair of `flat` points that most points lie on (within [`LINE_BAND`]),
+/// refitted by total least squares to its points twice; `None` with fewer than [`MIN_POINTS`] on
+/// it. The pairs are [`LINE_CANDIDATES`] points spread over the list, each with the point
+/// `len / d` further on for each divisor `d` of `pair_divisors`.
+fn dominant_line(flat: &[DVec2], pair_divisors: &[usize]) -> Option<FloorLine> {
+    // Points within the band of the line with unit `normal` through `centre`.
+    let on_line = |normal: DVec2, centre: DVec2| -> Vec<usize> {
+        let band = (LINE_BAND * normal.dot(centre).abs()).max(LINE_BAND_M);
+        (0..flat.len())
+            .filter(|&i| normal.dot(flat[i] - centre).abs() < band)
+            .collect()
+    };
+    let m = flat.len();
+    let mut best: Vec<usize> = Vec::new();
+    let tries = LINE_CANDIDATES.min(m);
+    for i in 0..tries {
+        for d in pair_divisors {
+            let (a, b) = (flat[i * m / tries], flat[(i * m / tries + m / d) % m]);
+            let Some(dir) = (b - a).try_normalize() else {
+                continue;
+            };
+            let inliers = on_line(dir.perp(), a);
+            if inliers.len() > best.len() {
+                best = inliers;
+            }
+        }
+    }
+    let points = |idx: &[usize]| -> Vec<DVec2> { idx.iter().map(|&i| flat[i]).collect() };
+    if best.len() < MIN_POINTS {
+        return None;
+    }
+    let (normal, centre, _) = tls_line(&points(&best));
+    let inliers = on_line(normal, centre);
+    if inliers.len() < MIN_POINTS {
+        return None;
+    }
+    let (normal, centre, spread) = tls_line(&points(&inliers));
+    Some(FloorLine {
+        normal,
+        centre,
+        spread,
+        inliers,
+    })
+}
+
+/// The contact points in 2D coordinates of the floor (axes `e1`, `e2` orthogonal to `up`).
+fn flatten(up: DVec3, contacts: &[DVec3]) -> Option<(DVec3, DVec3, Vec<DVec2>)> {
+    let (e1, e2) = up.try_normalize()?.any_orthonormal_pair();
+    let flat = contacts
+        .iter()
+        .map(|x| DVec2::new(e1.dot(*x), e2.dot(*x)))
+        .collect();
+    Some((e1, e2, flat))
+}
+
+/// The upright plane (`qᵀX = 1`, normal away from the camera) standing on a floor line.
+fn upright_plane(e1: DVec3, e2: DVec3, line: &FloorLine) -> Option<DVec3> {
+    let n = e1 * line.normal.x + e2 * line.normal.y;
+    let d = n.dot(e1 * line.centre.x + e2 * line.centre.y);
+    (d.abs() > 1e-6).then(|| n / d)
+}
+
 /// The upright plane (camera frame, `qᵀX = 1`; `up` the camera-frame world up) through the line
 /// along which `contacts` meet the floor, whatever the plane's own fit: for a region whose pooled
 /// plane is slanted (neither level nor upright), which indoors is mostly plane MVS failing on a
 /// blank or far wall. The line is the one through a pair of points that most points lie on (the
 /// floor seen past an occluder lies behind it), refitted by total least squares to them; `None`
 /// where fewer than [`MIN_INLIER_FRACTION`] of the points lie on it (a region meeting the floor
-/// along two lines), or they spread less than [`MIN_SPREAD_M`] along it.
+/// along two lines: see [`corner_on_floor_lines`]), or they spread less than [`MIN_SPREAD_M`]
+/// along it.
 pub fn upright_plane_on_floor_line(up: DVec3, contacts: &[DVec3]) -> Option<DVec3> {
     if contacts.len() < MIN_POINTS {
         return None;
     }
-    let (e1, e2) = up.try_normalize()?.any_orthonormal_pair();
-    let flat: Vec<DVec2> = contacts
-        .iter()
-        .map(|x| DVec2::new(e1.dot(*x), e2.dot(*x)))
+    let (e1, e2, flat) = flatten(up, contacts)?;
+    // Pairs half the list apart: contacts come in raster order, so these lie far apart.
+    let line = dominant_line(&flat, &[2])?;
+    if (line.inliers.len() as f64) < MIN_INLIER_FRACTION * flat.len() as f64
+        || line.spread <= MIN_SPREAD_M
+    {
+        return None;
+    }
+    upright_plane(e1, e2, &line)
+}
+
+/// Most of a corner region's contact points lie on its two lines: at least this fraction.
+const CORNER_MIN_FRACTION: f64 = 0.6;
+/// The two walls of a corner are at least this far from parallel, degrees.
+const CORNER_MIN_ANGLE_DEG: f64 = 45.0;
+/// Each wall's points lie on one side of the corner: at least this fraction of them.
+const CORNER_ONE_SIDE: f64 = 0.9;
+/// Pair spacings (as divisors of the number of points) of the corner's line search.
+const CORNER_PAIR_DIVISORS: [usize; 4] = [2, 3, 5, 9];
+
+/// A region standing on two upright planes that meet (two walls of a corner, or two faces of a
+/// box, of one colour, which the colour segmentation cannot tell apart).
+#[derive(Debug, Clone, PartialEq)]
+pub struct FloorCorner {
+    /// Where the two floor lines meet (camera frame, on the floor).
+    pub corner: DVec3,
+    /// The two walls.
+    pub walls: [CornerWall; 2],
+}
+
+/// One wall of a [`FloorCorner`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct CornerWall {
+    /// Its upright plane (`qᵀX = 1`).
+    pub plane: DVec3,
+    /// The centroid of its contact points (camera frame, on the floor).
+    pub centre: DVec3,
+    /// The indices of its contact points.
+    pub points: Vec<usize>,
+}
+
+/// The two upright planes a region meets the floor along, where its `contacts` do not lie on one
+/// line: the dominant line, then the dominant line of the points off it; each line must spread
+/// over [`MIN_SPREAD_M`], together they must hold [`CORNER_MIN_FRACTION`] of the points, be at
+/// least [`CORNER_MIN_ANGLE_DEG`] apart, and each line's points must lie on one side of where the
+/// lines cross (they meet there, rather than cross: a corner, not two unrelated edges).
+pub fn corner_on_floor_lines(up: DVec3, contacts: &[DVec3]) -> Option<FloorCorner> {
+    if contacts.len() < 2 * MIN_POINTS {
+        return None;
+    }
+    let (e1, e2, flat) = flatten(up, contacts)?;
+    // Pairs at several spacings, so that some lie on one wall whatever the order of the points.
+    let first = dominant_line(&flat, &CORNER_PAIR_DIVISORS)?;
+    let rest: Vec<usize> = (0..flat.len())
+        .filter(|i| !first.inliers.contains(i))
         .collect();
-    // Points within the band of the line with unit `normal` through `centre`.
-    let on_line = |normal: DVec2, centre: DVec2| -> Vec<DVec2> {
-        let band = (LINE_BAND * normal.dot(centre).abs()).max(LINE_BAND_M);
-        flat.iter()
-            .copied()
-            .filter(|p| normal.dot(*p - centre).abs() < band)
-            .collect()
+    let rest_flat: Vec<DVec2> = rest.iter().map(|&i| flat[i]).collect();
+    let mut second = dominant_line(&rest_flat, &CORNER_PAIR_DIVISORS)?;
+    second.inliers = second.inliers.iter().map(|&j| rest[j]).collect();
+    let lines = [first, second];
+    let held = lines.iter().map(|l| l.inliers.len()).sum::<usize>();
+    if (held as f64) < CORNER_MIN_FRACTION * flat.len() as f64
+        || lines.iter().any(|l| l.spread <= MIN_SPREAD_M)
+    {
+        return None;
+    }
+    let [a, b] = &lines;
+    let sin = a.normal.perp_dot(b.normal);
+    if sin.abs() < CORNER_MIN_ANGLE_DEG.to_radians().sin() {
+        return None;
+    }
+    // Where n_a·x = n_a·c_a and n_b·x = n_b·c_b.
+    let (da, db) = (a.normal.dot(a.centre), b.normal.dot(b.centre));
+    let x = DVec2::new(
+        da * b.normal.y - db * a.normal.y,
+        a.normal.x * db - b.normal.x * da,
+    ) / sin;
+    let one_sided = |l: &FloorLine| {
+        let dir = l.normal.perp();
+        let ahead = l
+            .inliers
+            .iter()
+            .filter(|&&i| dir.dot(flat[i] - x) > 0.0)
+            .count() as f64;
+        let n = l.inliers.len() as f64;
+        ahead.max(n - ahead) >= CORNER_ONE_SIDE * n
     };
-    let m = flat.len();
-    let mut best: Vec<DVec2> = Vec::new();
-    let tries = LINE_CANDIDATES.min(m);
-    for i in 0..tries {
-        // Pairs half the list apart: contacts come in raster order, so these lie far apart.
-        let (a, b) = (flat[i * m / tries], flat[(i * m / tries + m / 2) % m]);
-        let Some(dir) = (b - a).try_normalize() else {
-            continue;
-        };
-        let inliers = on_line(dir.perp(), a);
-        if inliers.len() > best.len() {
-            best = inliers;
-        }
-    }
-    if best.len() < MIN_POINTS {
+    if !lines.iter().all(one_sided) {
         return None;
     }
-    let (normal, centre, _) = tls_line(&best);
-    let inliers = on_line(normal, centre);
-    if inliers.len() < MIN_POINTS {
-        return None;
-    }
-    let (normal, centre, spread) = tls_line(&inliers);
-    if (inliers.len() as f64) < MIN_INLIER_FRACTION * m as f64 || spread <= MIN_SPREAD_M {
-        return None;
-    }
-    let n = e1 * normal.x + e2 * normal.y;
-    let d = n.dot(e1 * centre.x + e2 * centre.y);
-    // Orient the normal away from the camera: the plane lies at positive distance.
-    (d.abs() > 1e-6).then(|| n / d)
+    // Back onto the floor, at the contacts' height along the up axis.
+    let up_unit = e1.cross(e2);
+    let lift = |p: DVec2| e1 * p.x + e2 * p.y + up_unit * up_unit.dot(contacts[0]);
+    let wall = |l: &FloorLine| -> Option<CornerWall> {
+        Some(CornerWall {
+            plane: upright_plane(e1, e2, l)?,
+            centre: lift(l.centre),
+            points: l.inliers.clone(),
+        })
+    };
+    let [wa, wb] = [wall(a)?, wall(b)?];
+    Some(FloorCorner {
+        corner: lift(x),
+        walls: [wa, wb],
+    })
 }
 
 /// The median of the `points`' coordinates along `n`; `None` without points.
@@ -401,5 +539,76 @@ mod tests {
                 "{p}"
             );
         }
+    }
+
+    /// Floor points (y = 1.5) along the segment from `a` to `b` (x, z), `n` of them.
+    fn segment(a: (f64, f64), b: (f64, f64), n: usize) -> Vec<DVec3> {
+        (0..n)
+            .map(|i| {
+                let t = (i as f64 + 0.5) / n as f64;
+                DVec3::new(a.0 + t * (b.0 - a.0), 1.5, a.1 + t * (b.1 - a.1))
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_region_on_two_walls_of_a_corner_gives_both_walls_and_the_corner() {
+        let up = DVec3::new(0.0, -1.0, 0.0);
+        // Back wall z = 4 from x = −2 to the corner at x = 0.5; side wall x = 0.5 from the
+        // corner to z = 2.5; a few points off both (floor seen past a chair leg).
+        let mut contacts = segment((-2.0, 4.0), (0.5, 4.0), 25);
+        contacts.extend(segment((0.5, 4.0), (0.5, 2.5), 20));
+        contacts.extend(segment((-1.0, 3.0), (-0.8, 3.2), 6));
+        // Interleaved, as raster-order contacts of two walls are.
+        contacts.sort_by(|a, b| a.z.total_cmp(&b.z));
+        // Not one line: the single-line plane is refused.
+        assert!(upright_plane_on_floor_line(up, &contacts).is_none());
+        let corner = corner_on_floor_lines(up, &contacts).unwrap();
+        // The back wall's line takes the side wall's point nearest the corner (within its band),
+        // which tilts it by 0.2° and moves the corner 5 mm (measured).
+        assert!((corner.corner - DVec3::new(0.5, 1.5, 4.0)).length() < 0.01);
+        let mut planes: Vec<DVec3> = corner.walls.iter().map(|w| w.plane).collect();
+        planes.sort_by(|a, b| a.x.total_cmp(&b.x));
+        for (plane, truth) in planes.iter().zip([wall(0.0, 4.0), wall(90.0, 0.5)]) {
+            let cos = plane.normalize_or_zero().dot(truth.normalize_or_zero());
+            let angle = cos.clamp(-1.0, 1.0).acos().to_degrees();
+            assert!(angle < 0.5, "{plane:?}: {angle}°");
+            assert!((1.0 / plane.length() - 1.0 / truth.length()).abs() < 0.01);
+        }
+        assert_eq!(
+            corner.walls.iter().map(|w| w.points.len()).sum::<usize>(),
+            45,
+            "the off points belong to neither wall"
+        );
+    }
+
+    #[test]
+    fn lines_that_cross_are_parallel_or_one_are_not_a_corner() {
+        let up = DVec3::new(0.0, -1.0, 0.0);
+        // Two edges crossing (each on both sides of the crossing): not where two walls meet.
+        let mut crossing = segment((-2.0, 4.0), (2.0, 4.0), 30);
+        crossing.extend(segment((0.5, 5.0), (0.5, 2.5), 20));
+        assert!(corner_on_floor_lines(up, &crossing).is_none());
+        // Two parallel edges (a step): no corner.
+        let mut parallel = segment((-2.0, 4.0), (0.0, 4.0), 25);
+        parallel.extend(segment((0.0, 3.5), (2.0, 3.5), 25));
+        assert!(corner_on_floor_lines(up, &parallel).is_none());
+        // Two edges that would meet at 40° (a wall bent by plane MVS, not a corner), both ending
+        // 0.3 m before the bend.
+        let (c, s) = (40f64.to_radians().cos(), 40f64.to_radians().sin());
+        let mut shallow = segment((-2.0, 4.0), (0.2, 4.0), 22);
+        shallow.extend(segment(
+            (0.5 + 0.3 * c, 4.0 - 0.3 * s),
+            (0.5 + 2.0 * c, 4.0 - 2.0 * s),
+            22,
+        ));
+        shallow.sort_by(|a, b| a.x.total_cmp(&b.x));
+        assert!(corner_on_floor_lines(up, &shallow).is_none());
+        // One line: no second wall.
+        assert!(corner_on_floor_lines(up, &segment((-2.0, 4.0), (2.0, 4.0), 40)).is_none());
+        // A short second wall (spread under MIN_SPREAD_M): too little to place it.
+        let mut short = segment((-2.0, 4.0), (0.5, 4.0), 30);
+        short.extend(segment((0.5, 4.0), (0.5, 3.6), 20));
+        assert!(corner_on_floor_lines(up, &short).is_none());
     }
 }

@@ -30,7 +30,7 @@ use crate::classes::PlaneClass;
 use crate::detect::{Detections, PlaneInstance};
 use crate::frame::PosedFrame;
 use crate::geometry::{
-    CamPlane, FloorEstimator, ManhattanEstimator, UpEstimator, WorldPlane, manhattan,
+    CamPlane, FloorEstimator, Intrinsics, ManhattanEstimator, UpEstimator, WorldPlane, manhattan,
 };
 use crate::mvs::MvsOutput;
 use crate::raster::{DepthMap, Raster};
@@ -774,6 +774,39 @@ fn reconstruct_with_up(
             }
         }
         let floor_q = -up / stream_h;
+        // The upright plane `line` through a floor line, held to the wall directions where near
+        // (its distance then the median of `points` along the held normal), with whether it was
+        // held, its line's normal and the median residual to it of the pixels of `mask` (within
+        // `bbox`), where that is at most `max_residual`.
+        let settle_on_line = |line: DVec3,
+                              points: &[DVec3],
+                              mask: &Raster<bool>,
+                              bbox: [u32; 4],
+                              max_residual: f32|
+         -> Option<(DVec3, bool, DVec3, f32)> {
+            let line_n = line.normalize_or_zero();
+            let held_n = manhattan_cam
+                .and_then(|axis| manhattan::nearest_axis(line_n, up, axis, manhattan_snap));
+            let q = match held_n {
+                Some(m) => m / contact::median_along(m, points).filter(|d| *d > 0.0)?,
+                None => line,
+            };
+            let mut residuals = Residuals::default();
+            for y in bbox[1]..bbox[3] {
+                for x in bbox[0]..bbox[2] {
+                    if *mask.get(x, y)
+                        && let Some(r) = residual_at(q, x, y)
+                    {
+                        residuals.push(r, reliable_at(x, y));
+                    }
+                }
+            }
+            residuals
+                .median(config.min_reliable_fraction)
+                .filter(|r| *r <= max_residual)
+                .map(|r| (q, held_n.is_some(), line_n, r))
+        };
+        let mut corner_pieces: Vec<Kept> = Vec::new();
         for k in &mut kept {
             // Clamped: a plane snapped level has |n·up| a rounding error above 1.
             let Some(tilt) = k.q.try_normalize().map(|n| n.dot(up).abs().min(1.0).asin()) else {
@@ -790,27 +823,8 @@ fn reconstruct_with_up(
             // roughly (an occlusion edge: the floor seen far behind the region).
             let on_floor_line = |k: &Kept, max_residual: f32| -> Option<(DVec3, bool, DVec3)> {
                 let line = contact::upright_plane_on_floor_line(up, &contacts)?;
-                let line_n = line.normalize_or_zero();
-                let held_n = manhattan_cam
-                    .and_then(|axis| manhattan::nearest_axis(line_n, up, axis, manhattan_snap));
-                let q = match held_n {
-                    Some(m) => m / contact::median_along(m, &contacts).filter(|d| *d > 0.0)?,
-                    None => line,
-                };
-                let mut residuals = Residuals::default();
-                for y in k.bbox[1]..k.bbox[3] {
-                    for x in k.bbox[0]..k.bbox[2] {
-                        if *k.mask.get(x, y)
-                            && let Some(r) = residual_at(q, x, y)
-                        {
-                            residuals.push(r, reliable_at(x, y));
-                        }
-                    }
-                }
-                residuals
-                    .median(config.min_reliable_fraction)
-                    .is_some_and(|r| r <= max_residual)
-                    .then_some((q, held_n.is_some(), line_n))
+                settle_on_line(line, &contacts, &k.mask, k.bbox, max_residual)
+                    .map(|(q, held, line_n, _)| (q, held, line_n))
             };
             if !upright {
                 // A slanted or non-planar region standing on the floor: plane MVS failed on it (a
@@ -820,6 +834,16 @@ fn reconstruct_with_up(
                     k.held = held;
                     k.contact_normal = Some(line_n);
                     k.planar = true;
+                } else if let Some(corner) = contact::corner_on_floor_lines(up, &contacts) {
+                    // It stands on two lines that meet: two walls of a corner (or two faces of
+                    // a box) of one colour. Each side of the corner's vertical takes its line.
+                    let min_area = (config.min_area * n_grid as f32) as usize;
+                    let settle = |piece: &Raster<bool>, bbox, wall: &contact::CornerWall| {
+                        let points: Vec<DVec3> = wall.points.iter().map(|&i| contacts[i]).collect();
+                        settle_on_line(wall.plane, &points, piece, bbox, SLANTED_MAX_RESIDUAL)
+                    };
+                    corner_pieces
+                        .extend(split_at_corner(k, &corner, &k_grid, up, min_area, settle));
                 }
                 continue;
             }
@@ -847,6 +871,7 @@ fn reconstruct_with_up(
                 };
             }
         }
+        kept.extend(corner_pieces);
     }
 
     let before = kept.len();
@@ -947,6 +972,78 @@ fn reconstruct_with_up(
         world_up,
         wall_axis: world_up.and_then(|u| manhattan.axis(u)),
     }
+}
+
+/// The pieces of region `k` on either side of the vertical through `corner` (in the image of the
+/// grid camera `k_grid`; `up` the camera-frame world up), each on the side where its wall's
+/// contact points lie, with at least `min_area` pixels, and settled on its wall by `settle(piece
+/// mask, piece box, wall)` → (plane, held, line normal, residual); `None` drops the piece (its
+/// pixels disagree with the wall).
+fn split_at_corner(
+    k: &Kept,
+    corner: &contact::FloorCorner,
+    k_grid: &Intrinsics,
+    up: DVec3,
+    min_area: usize,
+    settle: impl Fn(&Raster<bool>, [u32; 4], &contact::CornerWall) -> Option<(DVec3, bool, DVec3, f32)>,
+) -> Vec<Kept> {
+    let (Some(p0), Some(p1)) = (
+        k_grid.project(corner.corner),
+        k_grid.project(corner.corner + up.normalize_or_zero()),
+    ) else {
+        return Vec::new();
+    };
+    // Which side of the image line p0 → p1 a grid point lies on.
+    let side = |(x, y): (f64, f64)| (p1.0 - p0.0) * (y - p0.1) - (p1.1 - p0.1) * (x - p0.0) > 0.0;
+    let wall_sides: Vec<Option<bool>> = corner
+        .walls
+        .iter()
+        .map(|w| k_grid.project(w.centre).map(side))
+        .collect();
+    let (Some(a), Some(b)) = (wall_sides[0], wall_sides[1]) else {
+        return Vec::new();
+    };
+    if a == b {
+        return Vec::new();
+    }
+    let (w, h) = k.mask.size();
+    let mut pieces = Vec::new();
+    for (wall, wall_side) in corner.walls.iter().zip([a, b]) {
+        let mut mask = Raster::filled(w, h, false);
+        let mut bbox = [u32::MAX, u32::MAX, 0, 0];
+        let mut area = 0;
+        for y in k.bbox[1]..k.bbox[3] {
+            for x in k.bbox[0]..k.bbox[2] {
+                if *k.mask.get(x, y) && side((f64::from(x), f64::from(y))) == wall_side {
+                    *mask.get_mut(x, y) = true;
+                    bbox = [
+                        bbox[0].min(x),
+                        bbox[1].min(y),
+                        bbox[2].max(x + 1),
+                        bbox[3].max(y + 1),
+                    ];
+                    area += 1;
+                }
+            }
+        }
+        if area < min_area.max(1) {
+            continue;
+        }
+        if let Some((q, held, line_n, residual)) = settle(&mask, bbox, wall) {
+            pieces.push(Kept {
+                planar: true,
+                q,
+                held,
+                contact_normal: Some(line_n),
+                mask,
+                residual,
+                area,
+                colour: k.colour,
+                bbox,
+            });
+        }
+    }
+    pieces
 }
 
 /// A region kept for a plane, while its plane is being settled.
@@ -1125,6 +1222,64 @@ pub fn full_res_mask(mask: &Raster<bool>, scale: u32, width: u32, height: u32) -
 mod tests {
     use super::*;
     use crate::geometry::{Intrinsics, Pose};
+
+    #[test]
+    fn a_region_on_a_corner_is_cut_along_the_corner_vertical_into_its_two_walls() {
+        // A level camera 1.5 m above the floor, a 40 × 30 grid; the corner of a back wall z = 4
+        // and a side wall x = 0.5 (camera frame) projects to column 23.25.
+        let k = Intrinsics::new(30.0, 30.0, 19.5, 14.5, 40, 30).unwrap();
+        let up = DVec3::new(0.0, -1.0, 0.0);
+        let wall = |plane: DVec3, centre: DVec3| contact::CornerWall {
+            plane,
+            centre,
+            points: Vec::new(),
+        };
+        let corner = contact::FloorCorner {
+            corner: DVec3::new(0.5, 1.5, 4.0),
+            walls: [
+                wall(DVec3::new(0.0, 0.0, 0.25), DVec3::new(-0.75, 1.5, 4.0)),
+                wall(DVec3::new(2.0, 0.0, 0.0), DVec3::new(0.5, 1.5, 3.25)),
+            ],
+        };
+        let region = Kept {
+            planar: false,
+            q: DVec3::new(0.3, 0.0, 0.2),
+            held: false,
+            contact_normal: None,
+            mask: Raster::filled(40, 30, true),
+            residual: 0.4,
+            area: 1200,
+            colour: DVec3::splat(200.0),
+            bbox: [0, 0, 40, 30],
+        };
+        let settle = |_: &Raster<bool>, _: [u32; 4], w: &contact::CornerWall| {
+            Some((w.plane, false, w.plane.normalize_or_zero(), 0.01))
+        };
+        let pieces = split_at_corner(&region, &corner, &k, up, 10, settle);
+        assert_eq!(pieces.len(), 2);
+        let (back, side) = (&pieces[0], &pieces[1]);
+        assert_eq!(back.q, corner.walls[0].plane);
+        assert_eq!(side.q, corner.walls[1].plane);
+        assert_eq!((back.area, back.bbox), (24 * 30, [0, 0, 24, 30]));
+        assert_eq!((side.area, side.bbox), (16 * 30, [24, 0, 40, 30]));
+        assert!(back.planar && side.planar);
+        // A piece whose pixels disagree with its wall is dropped; one below the area floor too.
+        let refuse_side = |m: &Raster<bool>, b: [u32; 4], w: &contact::CornerWall| {
+            (w.plane.x == 0.0).then(|| settle(m, b, w)).flatten()
+        };
+        assert_eq!(
+            split_at_corner(&region, &corner, &k, up, 10, refuse_side).len(),
+            1
+        );
+        assert_eq!(
+            split_at_corner(&region, &corner, &k, up, 600, settle).len(),
+            1
+        );
+        // Both walls' contacts on one side of the vertical: no cut.
+        let mut same_side = corner.clone();
+        same_side.walls[1].centre = DVec3::new(-0.5, 1.5, 3.0);
+        assert!(split_at_corner(&region, &same_side, &k, up, 10, settle).is_empty());
+    }
 
     #[test]
     fn overlapping_masks_stitch_to_the_nearest_plane_and_the_rest_keeps_pixel_depth() {
