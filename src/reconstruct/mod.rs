@@ -132,6 +132,10 @@ const TURNED_MAX_RESIDUAL: f32 = 0.15;
 /// F-score 0.79 → 0.70, a far wall 5.4 cm off): contact refits of far walls carried the floor's
 /// error, magnified.
 const TURNED_MAX_DEG: f64 = 45.0;
+/// A non-planar region is taken for the stream's floor where at least this share of its pixels'
+/// rays meet that floor ahead of the camera and their median residual to it is within the
+/// planarity gate.
+const ON_FLOOR_MIN_SHARE: f64 = 0.9;
 /// Upright planes covering at least this fraction of the image vote for the stream's wall
 /// directions …
 const MANHATTAN_VOTE_AREA: f64 = 0.03;
@@ -765,6 +769,34 @@ fn reconstruct_with_up(
     if let (Some(up), Some(cam_h), Some(stream_h)) =
         (up_cam, camera_height, stream_height.filter(|h| *h > 0.0))
     {
+        // A region that fits no plane of its own but whose pixels mostly lie on the stream's floor
+        // is floor: the pooled plane of a floor region holding a few table-leg or clutter pixels
+        // is pulled off level, and then no wall beside it had a floor to stand on.
+        let stream_floor_q = -up / stream_h;
+        for k in kept.iter_mut().filter(|k| !k.planar) {
+            let mut residuals = Residuals::default();
+            let mut total = 0usize;
+            for y in k.bbox[1]..k.bbox[3] {
+                for x in k.bbox[0]..k.bbox[2] {
+                    if *k.mask.get(x, y) {
+                        total += 1;
+                        if let Some(r) = residual_at(stream_floor_q, x, y) {
+                            residuals.push(r, reliable_at(x, y));
+                        }
+                    }
+                }
+            }
+            // Nearly every pixel's ray must meet the floor ahead (not a wall reaching above the
+            // horizon).
+            if residuals.all.len() as f64 >= ON_FLOOR_MIN_SHARE * total as f64
+                && residuals
+                    .median(config.min_reliable_fraction)
+                    .is_some_and(|r| r <= config.planarity_gate)
+            {
+                k.q = stream_floor_q;
+                k.planar = true;
+            }
+        }
         let mut floor_mask = Raster::filled(gw, gh, false);
         for k in kept.iter().filter(|k| k.planar) {
             if horizontal_below(k.q).is_some_and(|d| cam_h - d < FLOOR_HEIGHT_M) {
@@ -1731,6 +1763,61 @@ mod tests {
             (1.0 / q.length() - 3.0).abs() < 0.05,
             "{} m",
             1.0 / q.length()
+        );
+    }
+
+    #[test]
+    fn a_floor_region_holding_clutter_takes_the_floor_the_stream_has_seen() {
+        let (mut stream, config) = stream_that_has_seen_the_floor();
+        let frame = floor_line_frame();
+        let (gw, gh) = (64u32, 48u32);
+        // Rows 30–47 are one region: two thirds of its pixels exactly on the floor, a third on a
+        // fronto-parallel surface 1 m away (table legs, clutter), which pulls its pooled plane off.
+        let rows = 30..48u32;
+        let floor = Vec3::new(0.0, 1.0 / 1.5, 0.0);
+        let clutter = |x: u32, y: u32| (x * 7 + y * 3).is_multiple_of(3);
+        let det = Detections {
+            frame_id: 3,
+            scale: 4,
+            labels: Raster::from_fn(gw, gh, |_, y| u32::from(!rows.contains(&y))),
+            instances: vec![instance_of(
+                Raster::from_fn(gw, gh, |_, y| rows.contains(&y)),
+                [0, rows.start * 4, 256, rows.end * 4],
+            )],
+        };
+        let mvs = floor_line_mvs(&frame, |x, y| {
+            if clutter(x, y) {
+                Vec3::new(0.0, 0.0, 1.0)
+            } else {
+                floor
+            }
+        });
+        let alone = reconstruct(&frame, &det, &mvs, &config);
+        assert!(
+            alone.planes.is_empty(),
+            "without a stream floor it fits no plane"
+        );
+        assert_eq!(alone.rejected_nonplanar, 1);
+        let rec = stream.reconstruct(&frame, &det, &mvs);
+        assert_eq!(rec.rejected_nonplanar, 0);
+        assert_eq!(rec.planes.len(), 1);
+        assert_eq!(rec.planes[0].class, PlaneClass::Floor);
+        let q = -rec.planes[0].plane.p;
+        assert!((q - floor.as_dvec3()).length() < 1e-6, "{q:?}");
+        // Mostly clutter: not floor.
+        let mvs = floor_line_mvs(&frame, |x, y| {
+            if clutter(x, y) {
+                floor
+            } else {
+                Vec3::new(0.0, 0.0, 1.0)
+            }
+        });
+        assert!(
+            stream
+                .reconstruct(&frame, &det, &mvs)
+                .planes
+                .iter()
+                .all(|p| p.class != PlaneClass::Floor)
         );
     }
 
