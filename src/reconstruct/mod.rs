@@ -473,6 +473,8 @@ fn reconstruct_with_up(
     };
 
     // --- Regions on two planes (faces of one colour) are cut where the planes meet ---
+    let pose = frame.world_from_cam;
+    let up_cam: Option<DVec3> = world_up.map(|u| pose.rotation.transpose() * u);
     let split_det = split::split_two_plane_regions(
         det,
         |k| {
@@ -493,6 +495,7 @@ fn reconstruct_with_up(
             points
         },
         ray,
+        up_cam,
     );
     let det = split_det.as_ref().unwrap_or(det);
 
@@ -643,8 +646,6 @@ fn reconstruct_with_up(
     }
 
     // --- Planarity, area, score, class ---
-    let pose = frame.world_from_cam;
-    let up_cam: Option<DVec3> = world_up.map(|u| pose.rotation.transpose() * u);
     let manhattan_snap = f64::from(config.manhattan_snap_deg).to_radians();
     let manhattan_cam = match world_up {
         Some(up) if config.manhattan_snap_deg > 0.0 && config.gravity_snap_deg > 0.0 => {

@@ -33,9 +33,6 @@ pub struct RayPoint {
 const MIN_ONE_PLANE_RESIDUAL: f64 = 0.015;
 /// A point is an inlier of a plane within this relative inverse-depth residual.
 const INLIER_RESIDUAL: f64 = 0.015;
-/// The split is kept only where the residual median over the two planes is at most this fraction
-/// of the one-plane median.
-const MAX_RESIDUAL_RATIO: f64 = 0.5;
 /// Smallest angle between the two planes' normals, degrees: two visible faces of a box meet at
 /// 90°, and 18 of the 19 cuts made at a 25° minimum on the seed-5 room (100 frames) were 53–132°
 /// apart, while four on the seed-3 room were 37–48° apart, one of them (frame 104) a large blank
@@ -43,12 +40,47 @@ const MAX_RESIDUAL_RATIO: f64 = 0.5;
 const MIN_DIHEDRAL_DEG: f64 = 50.0;
 /// Each side keeps at least this fraction of the region's points and of its pixels.
 const MIN_SIDE_FRACTION: f64 = 0.15;
-/// At least this fraction of each plane's inliers must lie on its side of the cut.
-const MIN_SIDE_AGREEMENT: f64 = 0.8;
+/// What a cut must satisfy besides the angle and the balance of its sides.
+#[derive(Debug, Clone, Copy)]
+struct CutGates {
+    /// At least this fraction of the first plane's inliers lies on its side of the cut.
+    min_a_agreement: f64,
+    /// At least this fraction of the second plane's inliers lies on its side.
+    min_b_agreement: f64,
+    /// The residual median over the two planes is at most this fraction of the one-plane median.
+    max_residual_ratio: f64,
+    /// The share of reliable pixels on the second plane's side is at least this fraction of the
+    /// first side's share (0 = no such gate).
+    min_b_reliable_ratio: f64,
+}
+
+/// Gates of a cut between two free planes.
+const FREE_CUT: CutGates = CutGates {
+    min_a_agreement: 0.8,
+    min_b_agreement: 0.8,
+    max_residual_ratio: 0.5,
+    min_b_reliable_ratio: 0.0,
+};
+
+/// Gates of a cut between a level face and another: looser, since the level plane has one unknown
+/// where a free plane has three, and its grazing view leaves its points' relative inverse-depth
+/// residuals large (seed-5 sofa seat, frames 121–137: 68–81 % of the height band on the level
+/// side, residual ratios 0.76).
+const LEVEL_CUT: CutGates = CutGates {
+    min_a_agreement: 0.65,
+    min_b_agreement: 0.8,
+    max_residual_ratio: 0.8,
+    min_b_reliable_ratio: 0.5,
+};
 /// Fewest reliable points for a split to be tried.
 const MIN_POINTS: usize = 60;
 /// Random minimal samples per plane.
 const SAMPLES: usize = 48;
+/// Half-width of the height band of a level face, m (see [`level_and_other`]).
+const LEVEL_BAND_M: f64 = 0.04;
+/// A level face is looked for this far below the camera or more, m: nearer eye level a top is
+/// seen edge-on.
+const LEVEL_MIN_DROP_M: f64 = 0.3;
 
 /// Relative inverse-depth residual of a point to the plane `q`, `None` where the plane is behind
 /// the camera there.
@@ -123,8 +155,9 @@ impl TwoPlanes {
 
 /// The two planes of a region's reliable `points` where they fit clearly better than one (see the
 /// constants), `None` otherwise. `rays` gives the ray of each of the region's pixels (reliable or
-/// not), so that both sides of the cut keep enough of the region.
-pub fn two_planes(points: &[RayPoint], rays: impl Iterator<Item = DVec3>) -> Option<TwoPlanes> {
+/// not), so that both sides of the cut keep enough of the region. With the world up known (`up`,
+/// in the camera frame) a level face and another face are tried first ([`level_and_other`]).
+pub fn two_planes(points: &[RayPoint], rays: &[DVec3], up: Option<DVec3>) -> Option<TwoPlanes> {
     if points.len() < MIN_POINTS {
         return None;
     }
@@ -137,12 +170,81 @@ pub fn two_planes(points: &[RayPoint], rays: impl Iterator<Item = DVec3>) -> Opt
     // Seeded by the region's first point: deterministic, and different regions sample differently.
     let mut rng =
         Rng(0x9e37_79b9_7f4a_7c15 ^ (u64::from(points[0].x) << 32 | u64::from(points[0].y)));
+    if let Some(split) = up.and_then(|up| level_and_other(&all, rays, one_residual, up, &mut rng)) {
+        return Some(split);
+    }
     let a = best_plane(&all, &mut rng)?;
     let rest: Vec<&RayPoint> = all.iter().copied().filter(|p| !is_inlier(a, p)).collect();
     if (rest.len() as f64) < MIN_SIDE_FRACTION * all.len() as f64 {
         return None;
     }
     let b = best_plane(&rest, &mut rng)?;
+    accept(
+        &all,
+        rays,
+        one_residual,
+        a,
+        |p| is_inlier(a, p),
+        b,
+        FREE_CUT,
+    )
+}
+
+/// A level face (a top below the camera) and another face: the level plane through the most
+/// populated band of the points' heights, the best plane through the points outside that band.
+///
+/// A top seen from above at a few metres is a grazing view: its MVS inverse depth is too noisy
+/// in slope for a free three-point fit (on seed-5 and seed-7 sofa seats the free split never
+/// fired), yet the heights of its points cluster (within 4 cm of their median for 55–79 % of
+/// them, seed-5 frames 120–140, seed-7 frames 20–33): one unknown, the height, is measured well.
+fn level_and_other(
+    all: &[&RayPoint],
+    rays: &[DVec3],
+    one_residual: f64,
+    up: DVec3,
+    rng: &mut Rng,
+) -> Option<TwoPlanes> {
+    let height = |p: &RayPoint| up.dot(p.r) / p.s;
+    let mut heights: Vec<f64> = all.iter().map(|p| height(p)).collect();
+    heights.sort_by(f64::total_cmp);
+    // The window of width 2·band holding the most heights (two pointers over the sorted list).
+    let (mut best, mut lo) = ((0usize, 0usize), 0usize);
+    for hi in 0..heights.len() {
+        while heights[hi] - heights[lo] > 2.0 * LEVEL_BAND_M {
+            lo += 1;
+        }
+        if hi + 1 - lo > best.1 - best.0 {
+            best = (lo, hi + 1);
+        }
+    }
+    let level_height = heights[(best.0 + best.1) / 2];
+    if level_height > -LEVEL_MIN_DROP_M {
+        return None;
+    }
+    let on_level = |p: &RayPoint| (height(p) - level_height).abs() <= LEVEL_BAND_M;
+    let rest: Vec<&RayPoint> = all.iter().copied().filter(|p| !on_level(p)).collect();
+    let banded = all.len() - rest.len();
+    let enough = |n: usize| n as f64 >= MIN_SIDE_FRACTION * all.len() as f64;
+    if !enough(banded) || !enough(rest.len()) {
+        return None;
+    }
+    let a = up / level_height;
+    let b = best_plane(&rest, rng)?;
+    accept(all, rays, one_residual, a, on_level, b, LEVEL_CUT)
+}
+
+/// The cut between planes `a` (whose inliers `on_a_plane` tells) and `b`, where the planes meet at
+/// an angle, each side holds most of its own plane's inliers and enough of the points and pixels,
+/// and the two planes fit the points clearly better than the one plane did.
+fn accept(
+    all: &[&RayPoint],
+    rays: &[DVec3],
+    one_residual: f64,
+    a: DVec3,
+    on_a_plane: impl Fn(&RayPoint) -> bool,
+    b: DVec3,
+    gates: CutGates,
+) -> Option<TwoPlanes> {
     let (na, nb) = (a.try_normalize()?, b.try_normalize()?);
     if na.dot(nb) > MIN_DIHEDRAL_DEG.to_radians().cos() {
         return None;
@@ -151,7 +253,7 @@ pub fn two_planes(points: &[RayPoint], rays: impl Iterator<Item = DVec3>) -> Opt
     // lie on its own side.
     let (a_positive, a_inliers) = all
         .iter()
-        .filter(|p| is_inlier(a, p))
+        .filter(|p| on_a_plane(p))
         .fold((0, 0), |(pos, n), p| {
             (pos + usize::from((a - b).dot(p.r) > 0.0), n + 1)
         });
@@ -161,28 +263,31 @@ pub fn two_planes(points: &[RayPoint], rays: impl Iterator<Item = DVec3>) -> Opt
         -1.0
     };
     let split = TwoPlanes { a, b, a_side };
-    let on_own_side = |q: DVec3, side_a: bool| {
-        let (on, n) = all
-            .iter()
-            .filter(|p| is_inlier(q, p))
-            .fold((0, 0), |(on, n), p| {
-                (on + usize::from(split.on_a(p.r) == side_a), n + 1)
-            });
-        on as f64 >= MIN_SIDE_AGREEMENT * n.max(1) as f64
+    let on_own_side = |inlier: &dyn Fn(&RayPoint) -> bool, side_a: bool, min_agreement: f64| {
+        let (on, n) = all.iter().filter(|p| inlier(p)).fold((0, 0), |(on, n), p| {
+            (on + usize::from(split.on_a(p.r) == side_a), n + 1)
+        });
+        on as f64 >= min_agreement * n.max(1) as f64
     };
-    if !on_own_side(a, true) || !on_own_side(b, false) {
+    if !on_own_side(&on_a_plane, true, gates.min_a_agreement)
+        || !on_own_side(&|p| is_inlier(b, p), false, gates.min_b_agreement)
+    {
         return None;
     }
     // Both sides keep enough of the points and of the pixels.
     let a_points = all.iter().filter(|p| split.on_a(p.r)).count();
-    let (a_pixels, pixels) = rays.fold((0usize, 0usize), |(on, n), r| {
-        (on + usize::from(split.on_a(r)), n + 1)
-    });
+    let a_pixels = rays.iter().filter(|r| split.on_a(**r)).count();
     let balanced = |on: usize, n: usize| {
         let f = on as f64 / n.max(1) as f64;
         (MIN_SIDE_FRACTION..=1.0 - MIN_SIDE_FRACTION).contains(&f)
     };
-    if !balanced(a_points, all.len()) || !balanced(a_pixels, pixels) {
+    if !balanced(a_points, all.len()) || !balanced(a_pixels, rays.len()) {
+        return None;
+    }
+    let reliable_share = |points: usize, pixels: usize| points as f64 / pixels.max(1) as f64;
+    if reliable_share(all.len() - a_points, rays.len() - a_pixels)
+        < gates.min_b_reliable_ratio * reliable_share(a_points, a_pixels)
+    {
         return None;
     }
     let two_residual = median(
@@ -190,7 +295,7 @@ pub fn two_planes(points: &[RayPoint], rays: impl Iterator<Item = DVec3>) -> Opt
             .filter_map(|p| residual(if split.on_a(p.r) { a } else { b }, p))
             .collect(),
     )?;
-    (two_residual <= MAX_RESIDUAL_RATIO * one_residual).then_some(split)
+    (two_residual <= gates.max_residual_ratio * one_residual).then_some(split)
 }
 
 /// The detections with every region that lies on two planes cut in two (the new halves appended
@@ -200,17 +305,20 @@ pub fn split_two_plane_regions(
     det: &Detections,
     points: impl Fn(usize) -> Vec<RayPoint>,
     ray: impl Fn(u32, u32) -> DVec3,
+    up: Option<DVec3>,
 ) -> Option<Detections> {
     let mut cuts: Vec<(usize, TwoPlanes)> = Vec::new();
     for (k, inst) in det.instances.iter().enumerate() {
         let (xs, ys) = inst.grid_box(det.scale);
-        let rays = ys.flat_map(|y| {
-            let xs = xs.clone();
-            let ray = &ray;
-            xs.filter(move |&x| *inst.mask.get(x, y))
-                .map(move |x| ray(x, y))
-        });
-        if let Some(split) = two_planes(&points(k), rays) {
+        let rays: Vec<DVec3> = ys
+            .flat_map(|y| {
+                let xs = xs.clone();
+                let ray = &ray;
+                xs.filter(move |&x| *inst.mask.get(x, y))
+                    .map(move |x| ray(x, y))
+            })
+            .collect();
+        if let Some(split) = two_planes(&points(k), &rays, up) {
             cuts.push((k, split));
         }
     }
@@ -290,8 +398,8 @@ mod tests {
     #[test]
     fn a_box_corner_is_cut_along_the_edge_where_its_faces_meet() {
         let (points, left, right) = corner(0.005);
-        let rays = points.iter().map(|p| p.r);
-        let split = two_planes(&points, rays).expect("two planes");
+        let rays: Vec<DVec3> = points.iter().map(|p| p.r).collect();
+        let split = two_planes(&points, &rays, None).expect("two planes");
         let (a, b) = if split.a.x < 0.0 {
             (split.a, split.b)
         } else {
@@ -306,6 +414,92 @@ mod tests {
         }
     }
 
+    /// Camera up `(0, −1, 0)`; a level top 1 m below the camera from 2 m to 2.6 m away (grid rows
+    /// 19–29, seen at a grazing angle) and the upright front face under it at 2 m (rows 30–52),
+    /// with a ±`top_noise` relative inverse-depth pattern on the top and ±0.3 % on the front.
+    fn top_over_front(top_noise: f64) -> Vec<RayPoint> {
+        let (f, cx, cy) = (100.0, 20.0, -20.0);
+        let mut points = Vec::new();
+        for y in 19..=52u32 {
+            for x in 0..40u32 {
+                let r = DVec3::new((f64::from(x) - cx) / f, (f64::from(y) - cy) / f, 1.0);
+                let on_top = r.y < 0.5;
+                let s = if on_top { r.y } else { 0.5 };
+                let amplitude = if on_top { top_noise } else { 0.003 };
+                let wobble = if (x * 7 + y * 13) % 5 < 2 {
+                    amplitude
+                } else {
+                    -amplitude
+                };
+                points.push(RayPoint {
+                    x,
+                    y,
+                    r,
+                    s: s * (1.0 + wobble),
+                });
+            }
+        }
+        points
+    }
+
+    #[test]
+    fn a_level_top_over_a_front_face_is_cut_where_they_meet_with_the_world_up() {
+        let up = DVec3::new(0.0, -1.0, 0.0);
+        let points = top_over_front(0.03);
+        let rays: Vec<DVec3> = points.iter().map(|p| p.r).collect();
+        let split = two_planes(&points, &rays, Some(up)).expect("level top and front");
+        // `a` is the level plane 1 m below the camera, q = up / −1, exactly level (a free fit to
+        // the ±3 % top is not).
+        assert!(
+            split.a.angle_between(-up).to_degrees() < 0.01,
+            "{:?}",
+            split.a
+        );
+        // Its height is the band's median: within the ±3 % (3 cm) scatter of the top's points.
+        assert!(
+            (1.0 / split.a.length() - 1.0).abs() <= 0.035,
+            "{:?}",
+            split.a
+        );
+        assert!(
+            split.b.angle_between(DVec3::Z).to_degrees() < 2.0,
+            "{:?}",
+            split.b
+        );
+        // The edge is at row 29.5; a 3 % height error moves the cut by up to two rows.
+        for p in points.iter().filter(|p| p.y <= 27 || p.y >= 32) {
+            assert_eq!(
+                split.on_a(p.r),
+                p.y <= 27,
+                "pixel ({}, {}) {split:?}",
+                p.x,
+                p.y
+            );
+        }
+    }
+
+    #[test]
+    fn an_upright_face_below_the_camera_is_not_cut_as_a_top() {
+        let up = DVec3::new(0.0, -1.0, 0.0);
+        // The front face alone, rows 19–52, with up to 4 % noise (median 2 %, above the one-plane
+        // floor): its heights spread over 0.34 m, so an 8 cm band holds a quarter of them, but
+        // no cut fits better than the one plane.
+        let mut points = top_over_front(0.0);
+        for p in &mut points {
+            let wobble = [-0.04, -0.02, 0.0, 0.02, 0.04][((p.x * 7 + p.y * 13) % 5) as usize];
+            p.s = 0.5 * (1.0 + wobble);
+        }
+        let all: Vec<&RayPoint> = points.iter().collect();
+        let one = fit(&all).expect("one plane");
+        let one_residual = median(all.iter().filter_map(|p| residual(one, p)).collect());
+        assert!(
+            one_residual.is_some_and(|r| r > MIN_ONE_PLANE_RESIDUAL),
+            "{one_residual:?}"
+        );
+        let rays: Vec<DVec3> = points.iter().map(|p| p.r).collect();
+        assert!(two_planes(&points, &rays, Some(up)).is_none());
+    }
+
     #[test]
     fn one_noisy_plane_is_not_cut() {
         let (mut points, left, _) = corner(0.0);
@@ -318,8 +512,8 @@ mod tests {
             };
             p.s = left.dot(p.r) * (1.0 + wobble);
         }
-        let rays = points.iter().map(|p| p.r);
-        assert!(two_planes(&points, rays).is_none());
+        let rays: Vec<DVec3> = points.iter().map(|p| p.r).collect();
+        assert!(two_planes(&points, &rays, None).is_none());
     }
 
     #[test]
@@ -340,7 +534,7 @@ mod tests {
             one_residual.is_some_and(|r| r > MIN_ONE_PLANE_RESIDUAL),
             "{one_residual:?}"
         );
-        let rays = points.iter().map(|p| p.r);
-        assert!(two_planes(&points, rays).is_none());
+        let rays: Vec<DVec3> = points.iter().map(|p| p.r).collect();
+        assert!(two_planes(&points, &rays, None).is_none());
     }
 }
