@@ -194,9 +194,10 @@ pub fn two_planes(points: &[RayPoint], rays: &[DVec3], up: Option<DVec3>) -> Opt
 /// populated band of the points' heights, the best plane through the points outside that band.
 ///
 /// A top seen from above at a few metres is a grazing view: its MVS inverse depth is too noisy
-/// in slope for a free three-point fit (on seed-5 and seed-7 sofa seats the free split never
-/// fired), yet the heights of its points cluster (within 4 cm of their median for 55–79 % of
-/// them, seed-5 frames 120–140, seed-7 frames 20–33): one unknown, the height, is measured well.
+/// in slope for a free three-point fit (on the seed-5 sofa, frames 121–137, the free cut was
+/// refused by its angle or side gates), yet the heights of its points cluster (within 4 cm of
+/// their median for 55–79 % of them, seed-5 frames 120–140, seed-7 frames 20–33): one unknown,
+/// the height, is measured well.
 fn level_and_other(
     all: &[&RayPoint],
     rays: &[DVec3],
