@@ -64,8 +64,8 @@ const FREE_CUT: CutGates = CutGates {
 
 /// Gates of a cut between a level face and another: looser, since the level plane has one unknown
 /// where a free plane has three, and its grazing view leaves its points' relative inverse-depth
-/// residuals large (seed-5 sofa seat, frames 121–137: 68–81 % of the height band on the level
-/// side, residual ratios 0.76).
+/// residuals large (seed-5 sofa seat, frames 121–137: 68–73 % of the height band on the level
+/// side, and a residual ratio of 0.76 in the one frame that reached that test).
 const LEVEL_CUT: CutGates = CutGates {
     min_a_agreement: 0.65,
     min_b_agreement: 0.8,
@@ -153,24 +153,35 @@ impl TwoPlanes {
     }
 }
 
+/// The median residual of the points to their one least-squares plane.
+fn one_plane_residual(points: &[&RayPoint]) -> Option<f64> {
+    let one = fit(points)?;
+    median(points.iter().filter_map(|p| residual(one, p)).collect())
+}
+
 /// The two planes of a region's reliable `points` where they fit clearly better than one (see the
-/// constants), `None` otherwise. `rays` gives the ray of each of the region's pixels (reliable or
-/// not), so that both sides of the cut keep enough of the region. With the world up known (`up`,
-/// in the camera frame) a level face and another face are tried first ([`level_and_other`]).
-pub fn two_planes(points: &[RayPoint], rays: &[DVec3], up: Option<DVec3>) -> Option<TwoPlanes> {
+/// constants), `None` otherwise. `rays()` gives the ray of each of the region's pixels (reliable
+/// or not), so that both sides of the cut keep enough of the region; it is only walked for a
+/// candidate cut. With the world up known (`up`, in the camera frame) a level face and another
+/// face are tried first ([`level_and_other`]).
+pub fn two_planes<R, I>(points: &[RayPoint], rays: R, up: Option<DVec3>) -> Option<TwoPlanes>
+where
+    R: Fn() -> I,
+    I: Iterator<Item = DVec3>,
+{
     if points.len() < MIN_POINTS {
         return None;
     }
     let all: Vec<&RayPoint> = points.iter().collect();
-    let one = fit(&all)?;
-    let one_residual = median(all.iter().filter_map(|p| residual(one, p)).collect())?;
+    let one_residual = one_plane_residual(&all)?;
     if one_residual < MIN_ONE_PLANE_RESIDUAL {
         return None;
     }
     // Seeded by the region's first point: deterministic, and different regions sample differently.
     let mut rng =
         Rng(0x9e37_79b9_7f4a_7c15 ^ (u64::from(points[0].x) << 32 | u64::from(points[0].y)));
-    if let Some(split) = up.and_then(|up| level_and_other(&all, rays, one_residual, up, &mut rng)) {
+    if let Some(split) = up.and_then(|up| level_and_other(&all, &rays, one_residual, up, &mut rng))
+    {
         return Some(split);
     }
     let a = best_plane(&all, &mut rng)?;
@@ -181,7 +192,7 @@ pub fn two_planes(points: &[RayPoint], rays: &[DVec3], up: Option<DVec3>) -> Opt
     let b = best_plane(&rest, &mut rng)?;
     accept(
         &all,
-        rays,
+        &rays,
         one_residual,
         a,
         |p| is_inlier(a, p),
@@ -198,13 +209,17 @@ pub fn two_planes(points: &[RayPoint], rays: &[DVec3], up: Option<DVec3>) -> Opt
 /// refused by its angle or side gates), yet the heights of its points cluster (within 4 cm of
 /// their median for 55–79 % of them, seed-5 frames 120–140, seed-7 frames 20–33): one unknown,
 /// the height, is measured well.
-fn level_and_other(
+fn level_and_other<R, I>(
     all: &[&RayPoint],
-    rays: &[DVec3],
+    rays: &R,
     one_residual: f64,
     up: DVec3,
     rng: &mut Rng,
-) -> Option<TwoPlanes> {
+) -> Option<TwoPlanes>
+where
+    R: Fn() -> I,
+    I: Iterator<Item = DVec3>,
+{
     let height = |p: &RayPoint| up.dot(p.r) / p.s;
     let mut heights: Vec<f64> = all.iter().map(|p| height(p)).collect();
     heights.sort_by(f64::total_cmp);
@@ -237,15 +252,19 @@ fn level_and_other(
 /// The cut between planes `a` (whose inliers `on_a_plane` tells) and `b`, where the planes meet at
 /// an angle, each side holds most of its own plane's inliers and enough of the points and pixels,
 /// and the two planes fit the points clearly better than the one plane did.
-fn accept(
+fn accept<R, I>(
     all: &[&RayPoint],
-    rays: &[DVec3],
+    rays: &R,
     one_residual: f64,
     a: DVec3,
     on_a_plane: impl Fn(&RayPoint) -> bool,
     b: DVec3,
     gates: CutGates,
-) -> Option<TwoPlanes> {
+) -> Option<TwoPlanes>
+where
+    R: Fn() -> I,
+    I: Iterator<Item = DVec3>,
+{
     let (na, nb) = (a.try_normalize()?, b.try_normalize()?);
     if na.dot(nb) > MIN_DIHEDRAL_DEG.to_radians().cos() {
         return None;
@@ -277,16 +296,18 @@ fn accept(
     }
     // Both sides keep enough of the points and of the pixels.
     let a_points = all.iter().filter(|p| split.on_a(p.r)).count();
-    let a_pixels = rays.iter().filter(|r| split.on_a(**r)).count();
+    let (a_pixels, pixels) = rays().fold((0usize, 0usize), |(on, n), r| {
+        (on + usize::from(split.on_a(r)), n + 1)
+    });
     let balanced = |on: usize, n: usize| {
         let f = on as f64 / n.max(1) as f64;
         (MIN_SIDE_FRACTION..=1.0 - MIN_SIDE_FRACTION).contains(&f)
     };
-    if !balanced(a_points, all.len()) || !balanced(a_pixels, rays.len()) {
+    if !balanced(a_points, all.len()) || !balanced(a_pixels, pixels) {
         return None;
     }
     let reliable_share = |points: usize, pixels: usize| points as f64 / pixels.max(1) as f64;
-    if reliable_share(all.len() - a_points, rays.len() - a_pixels)
+    if reliable_share(all.len() - a_points, pixels - a_pixels)
         < gates.min_b_reliable_ratio * reliable_share(a_points, a_pixels)
     {
         return None;
@@ -311,15 +332,15 @@ pub fn split_two_plane_regions(
     let mut cuts: Vec<(usize, TwoPlanes)> = Vec::new();
     for (k, inst) in det.instances.iter().enumerate() {
         let (xs, ys) = inst.grid_box(det.scale);
-        let rays: Vec<DVec3> = ys
-            .flat_map(|y| {
+        let rays = || {
+            ys.clone().flat_map(|y| {
                 let xs = xs.clone();
                 let ray = &ray;
                 xs.filter(move |&x| *inst.mask.get(x, y))
                     .map(move |x| ray(x, y))
             })
-            .collect();
-        if let Some(split) = two_planes(&points(k), &rays, up) {
+        };
+        if let Some(split) = two_planes(&points(k), rays, up) {
             cuts.push((k, split));
         }
     }
@@ -399,8 +420,7 @@ mod tests {
     #[test]
     fn a_box_corner_is_cut_along_the_edge_where_its_faces_meet() {
         let (points, left, right) = corner(0.005);
-        let rays: Vec<DVec3> = points.iter().map(|p| p.r).collect();
-        let split = two_planes(&points, &rays, None).expect("two planes");
+        let split = two_planes(&points, || points.iter().map(|p| p.r), None).expect("two planes");
         let (a, b) = if split.a.x < 0.0 {
             (split.a, split.b)
         } else {
@@ -447,10 +467,9 @@ mod tests {
     fn a_level_top_over_a_front_face_is_cut_where_they_meet_with_the_world_up() {
         let up = DVec3::new(0.0, -1.0, 0.0);
         let points = top_over_front(0.03);
-        let rays: Vec<DVec3> = points.iter().map(|p| p.r).collect();
-        let split = two_planes(&points, &rays, Some(up)).expect("level top and front");
-        // `a` is the level plane 1 m below the camera, q = up / −1, exactly level (a free fit to
-        // the ±3 % top is not).
+        let split = two_planes(&points, || points.iter().map(|p| p.r), Some(up))
+            .expect("level top and front");
+        // `a` is the level plane 1 m below the camera, q = up / −1, exactly level.
         assert!(
             split.a.angle_between(-up).to_degrees() < 0.01,
             "{:?}",
@@ -482,23 +501,27 @@ mod tests {
     #[test]
     fn an_upright_face_below_the_camera_is_not_cut_as_a_top() {
         let up = DVec3::new(0.0, -1.0, 0.0);
-        // The front face alone, rows 19–52, with up to 4 % noise (median 2 %, above the one-plane
-        // floor): its heights spread over 0.34 m, so an 8 cm band holds a quarter of them, but
-        // no cut fits better than the one plane.
-        let mut points = top_over_front(0.0);
-        for p in &mut points {
-            let wobble = [-0.04, -0.02, 0.0, 0.02, 0.04][((p.x * 7 + p.y * 13) % 5) as usize];
-            p.s = 0.5 * (1.0 + wobble);
-        }
+        // The front face alone, rows 30–44 (1.0–1.28 m below the camera, so an 8 cm band holds
+        // over a quarter of its points), with up to 4 % noise (median 2 %, above the one-plane
+        // floor): only the level cut's own gates refuse it (with them disabled it is cut).
+        let points: Vec<RayPoint> = top_over_front(0.0)
+            .into_iter()
+            .filter(|p| (30..=44).contains(&p.y))
+            .map(|p| {
+                let wobble = [-0.04, -0.02, 0.0, 0.02, 0.04][((p.x * 7 + p.y * 13) % 5) as usize];
+                RayPoint {
+                    s: 0.5 * (1.0 + wobble),
+                    ..p
+                }
+            })
+            .collect();
         let all: Vec<&RayPoint> = points.iter().collect();
-        let one = fit(&all).expect("one plane");
-        let one_residual = median(all.iter().filter_map(|p| residual(one, p)).collect());
+        let one_residual = one_plane_residual(&all);
         assert!(
             one_residual.is_some_and(|r| r > MIN_ONE_PLANE_RESIDUAL),
             "{one_residual:?}"
         );
-        let rays: Vec<DVec3> = points.iter().map(|p| p.r).collect();
-        assert!(two_planes(&points, &rays, Some(up)).is_none());
+        assert!(two_planes(&points, || points.iter().map(|p| p.r), Some(up)).is_none());
     }
 
     #[test]
@@ -513,8 +536,7 @@ mod tests {
             };
             p.s = left.dot(p.r) * (1.0 + wobble);
         }
-        let rays: Vec<DVec3> = points.iter().map(|p| p.r).collect();
-        assert!(two_planes(&points, &rays, None).is_none());
+        assert!(two_planes(&points, || points.iter().map(|p| p.r), None).is_none());
     }
 
     #[test]
@@ -529,13 +551,11 @@ mod tests {
             p.s = if p.x < 20 { left } else { right }.dot(p.r);
         }
         let all: Vec<&RayPoint> = points.iter().collect();
-        let one = fit(&all).expect("one plane");
-        let one_residual = median(all.iter().filter_map(|p| residual(one, p)).collect());
+        let one_residual = one_plane_residual(&all);
         assert!(
             one_residual.is_some_and(|r| r > MIN_ONE_PLANE_RESIDUAL),
             "{one_residual:?}"
         );
-        let rays: Vec<DVec3> = points.iter().map(|p| p.r).collect();
-        assert!(two_planes(&points, &rays, None).is_none());
+        assert!(two_planes(&points, || points.iter().map(|p| p.r), None).is_none());
     }
 }
