@@ -69,7 +69,9 @@ enum Command {
         /// Most source views per target.
         #[arg(long, default_value_t = 3)]
         sources: usize,
-        /// Write per-frame pictures (colour | depth | GT | error) into this directory.
+        /// Write per-frame pictures (colour | depth | GT | error) into this directory: `frame_*` for
+        /// the pixel-planar depth, and at stages `final` and `map` `stitched_*` for the stitched depth
+        /// and `instances_*` (colour | regions | planes | GT planes).
         #[arg(long)]
         dump: Option<PathBuf>,
         /// MVS settings as JSON (any subset of the fields; the rest keep their defaults).

@@ -169,3 +169,34 @@ fn eval_stage_map_reports_the_map_object_on_the_bundled_synthetic_room() {
         assert!(g["images"].as_u64().unwrap() >= 1, "{g}");
     }
 }
+
+#[test]
+fn eval_dump_writes_the_pixel_stitched_and_instance_panels_per_frame() {
+    let rec = repo().join("recordings/synth_room1");
+    let dir = crate::util::tempdir();
+    let out = planemvs(&[
+        "eval",
+        rec.to_str().unwrap(),
+        "--frames",
+        "2",
+        "--json",
+        "--dump",
+        dir.path().to_str().unwrap(),
+    ]);
+    let v = json(&out);
+    assert_eq!(v["frames"], 2, "{v}");
+    let mut names: Vec<String> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    names.sort();
+    for prefix in ["frame_", "instances_", "stitched_"] {
+        let of_kind: Vec<&String> = names.iter().filter(|n| n.starts_with(prefix)).collect();
+        assert_eq!(of_kind.len(), 2, "{prefix}: {names:?}");
+        for name in of_kind {
+            let panel = image::open(dir.path().join(name)).unwrap();
+            // Four 640 × 480 panels side by side.
+            assert_eq!((panel.width(), panel.height()), (2560, 480), "{name}");
+        }
+    }
+}

@@ -27,9 +27,10 @@ pub fn depth_image(depth: &DepthMap, max_m: f32) -> RgbImage {
     })
 }
 
-/// Writes `frame_<id>.png`: colour, prediction, GT and |relative error| (0–30 %) side by side.
+/// Writes `<prefix>_<id>.png`: colour, prediction, GT and |relative error| (0–30 %) side by side.
 pub fn write_depth_panel(
     dir: &Path,
+    prefix: &str,
     frame: &PosedFrame,
     pred: &DepthMap,
 ) -> Result<(), image::ImageError> {
@@ -58,7 +59,7 @@ pub fn write_depth_panel(
         });
         image::imageops::replace(&mut panel, &err, 3 * i64::from(w), 0);
     }
-    panel.save(dir.join(format!("frame_{:06}.png", frame.id)))
+    panel.save(dir.join(format!("{prefix}_{:06}.png", frame.id)))
 }
 
 /// A stable pseudo-random colour per label.

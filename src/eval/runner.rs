@@ -269,6 +269,13 @@ pub fn evaluate(
                             m.observe_sightings(&observations);
                         }
                     }
+                    if let Some(dir) = &options.dump_dir
+                        && target.depth.is_some()
+                        && let Err(e) =
+                            super::dump::write_depth_panel(dir, "stitched", &target, &rec.depth)
+                    {
+                        eprintln!("frame {}: could not write dump: {e}", target.id);
+                    }
                     if let Some(gt_depth) = &target.depth {
                         acc_final.add(depth_metrics(
                             rec.depth.as_slice(),
@@ -332,7 +339,8 @@ pub fn evaluate(
                 if let Some(gt) = &target.depth {
                     acc.add(depth_metrics(out.depth.as_slice(), gt.as_slice(), None));
                     if let Some(dir) = &options.dump_dir
-                        && let Err(e) = super::dump::write_depth_panel(dir, &target, &out.depth)
+                        && let Err(e) =
+                            super::dump::write_depth_panel(dir, "frame", &target, &out.depth)
                     {
                         eprintln!("frame {}: could not write dump: {e}", target.id);
                     }
