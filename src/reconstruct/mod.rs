@@ -19,10 +19,12 @@
 //! regions that stand on it (plane MVS failing on a blank or far wall) the upright plane of that
 //! contact line. Before pooling, regions whose MVS depth fits two planes far better than one (two
 //! faces of a box, one colour to the detector) are cut where the planes meet (`split`).
-//! Stitching: where instance
+//! Ceilings (none of the 11 classes, so never reported as planes) are placed where they meet the
+//! walls (`ceiling`) and serve the stitched depth. Stitching: where instance
 //! masks overlap the nearest positive plane depth wins; pixels outside every mask keep the
 //! pixel-planar depth.
 
+mod ceiling;
 mod contact;
 mod split;
 
@@ -143,6 +145,8 @@ const MANHATTAN_VOTE_AREA: f64 = 0.03;
 /// votes lay 0.2–1.0° from their median, pulled by a few large far walls); ten votes make the
 /// estimate ([`ManhattanEstimator`] needs a weight of 1).
 const MANHATTAN_VOTE_WEIGHT: f64 = 0.1;
+/// A region is taken for a ceiling only where this fraction of its pixels look above the horizon.
+const CEILING_MIN_UPWARD: f64 = 0.9;
 
 impl Default for ReconstructConfig {
     fn default() -> Self {
@@ -907,6 +911,63 @@ fn reconstruct_with_up(
         kept.extend(corner_pieces);
     }
 
+    // A region above the horizon whose plane is neither upright nor level below the camera (a
+    // level one above, a slanted one, or none: plane MVS fails on a blank ceiling) and that
+    // adjoins upright planes is a ceiling at the height where it meets them (`ceiling`). Four
+    // 300-frame rooms, 100 frames each: stitched AbsRel on seeds 3 / 7 0.0660 / 0.0820 (level
+    // ceilings stitched as pooled) → 0.0581 / 0.0510, seeds 1 and 5 unchanged; mean plane AP
+    // 0.633 → 0.637 (slanted "box" ceilings no longer reported). Upright planar regions are left
+    // alone: a wall seen above a tall cabinet would meet the cabinet's top.
+    if let Some(up) = up_cam {
+        let upright_sin = contact::UPRIGHT_DEG.to_radians().sin();
+        let mut walls = Raster::filled(gw, gh, 0u16);
+        let mut wall_q = Vec::new();
+        for k in kept.iter().filter(|k| {
+            k.planar
+                && k.q
+                    .try_normalize()
+                    .is_some_and(|n| n.dot(up).abs() < upright_sin)
+        }) {
+            let Ok(label) = u16::try_from(wall_q.len() + 1) else {
+                break;
+            };
+            wall_q.push(k.q);
+            for (w, m) in walls.as_mut_slice().iter_mut().zip(k.mask.as_slice()) {
+                if *m && *w == 0 {
+                    *w = label;
+                }
+            }
+        }
+        let level_cos = LEVEL_DEG.to_radians().cos();
+        for k in kept.iter_mut() {
+            // Not upright and not level below the camera: a non-planar region, a level one above,
+            // or a slanted one (plane MVS failed on it).
+            let upright_or_below =
+                k.q.try_normalize()
+                    .is_some_and(|n| n.dot(up).abs() < upright_sin || n.dot(-up) > level_cos);
+            if wall_q.is_empty() || (k.planar && upright_or_below) {
+                continue;
+            }
+            let (mut pixels, mut upward) = (0usize, 0usize);
+            for y in k.bbox[1]..k.bbox[3] {
+                for x in k.bbox[0]..k.bbox[2] {
+                    if *k.mask.get(x, y) {
+                        pixels += 1;
+                        upward += usize::from(ray(x, y).dot(up) > 0.0);
+                    }
+                }
+            }
+            if (upward as f64) < CEILING_MIN_UPWARD * pixels as f64 {
+                continue;
+            }
+            let contacts = ceiling::wall_contacts(&k.mask, k.bbox, &walls, &wall_q, &k_grid);
+            if let Some(q) = ceiling::ceiling_on_wall_tops(up, &contacts, camera_height) {
+                k.q = q;
+                k.planar = true;
+            }
+        }
+    }
+
     let before = kept.len();
     kept.retain(|k| k.planar);
     let rejected_nonplanar = before - kept.len();
@@ -929,6 +990,8 @@ fn reconstruct_with_up(
     }
 
     let mut planes: Vec<ReconstructedPlane> = Vec::new();
+    // Ceilings (no class among the 11) serve the stitched depth only.
+    let mut ceilings: Vec<(Raster<bool>, Vec3)> = Vec::new();
     for k in kept {
         let n = k.q.normalize_or_zero();
         let dist = 1.0 / k.q.length().max(1e-9);
@@ -978,7 +1041,10 @@ fn reconstruct_with_up(
                 PlaneClass::Picture
             }),
         };
-        let Some(class) = class else { continue };
+        let Some(class) = class else {
+            ceilings.push((k.mask, k.q.as_vec3()));
+            continue;
+        };
         let score = calibrated_score(area_frac);
         let plane = CamPlane { p: -k.q };
         planes.push(ReconstructedPlane {
@@ -995,6 +1061,7 @@ fn reconstruct_with_up(
     let instances: Vec<(&Raster<bool>, Vec3)> = planes
         .iter()
         .map(|p| (&p.mask, (-p.plane.p).as_vec3()))
+        .chain(ceilings.iter().map(|(mask, q)| (mask, *q)))
         .collect();
     let depth = stitch_depth(frame, &mvs.depth, det.scale, &instances);
     Reconstruction {
@@ -1765,6 +1832,64 @@ mod tests {
             "{} m",
             1.0 / q.length()
         );
+    }
+
+    /// A blank ceiling over a wall 3 m away that stands on the floor: the ceiling's MVS depth is
+    /// noise about 12 m (flat cost curves), so it fits no plane; it meets the wall's top 1.6 m
+    /// above the camera (grid row 7.5 is 16 rows above the centre row 23.5, grid focal length 30:
+    /// 3 · 16 / 30), and the stitched depth there is that of the level ceiling. Not reported as a
+    /// plane (none of the 11 classes). Without the wall beside it, it keeps the pixel depth.
+    #[test]
+    fn a_ceiling_that_fits_no_plane_takes_the_height_where_it_meets_the_walls() {
+        let (mut stream, _) = stream_that_has_seen_the_floor();
+        let frame = floor_line_frame();
+        let (gw, gh) = (64u32, 48u32);
+        let rows = [0..8u32, 8..39, 39..48];
+        let region = |y: u32| rows.iter().position(|r| r.contains(&y)).unwrap_or(0) as u32;
+        let instance = |rows: &std::ops::Range<u32>| {
+            let bbox = [0, rows.start * 4, 256, rows.end * 4];
+            instance_of(Raster::from_fn(gw, gh, |_, y| rows.contains(&y)), bbox)
+        };
+        let det = Detections {
+            frame_id: 3,
+            scale: 4,
+            labels: Raster::from_fn(gw, gh, |_, y| region(y)),
+            instances: rows.iter().map(instance).collect(),
+        };
+        let far = Vec3::new(0.0, 0.0, 1.0 / 12.0);
+        let mvs = floor_line_mvs(&frame, |x, y| match region(y) {
+            0 => far * if (x * 7 + y * 3) % 4 < 2 { 1.3 } else { 0.7 },
+            1 => Vec3::new(0.0, 0.0, 1.0 / 3.0),
+            _ => Vec3::new(0.0, 1.0 / 1.5, 0.0),
+        });
+        let rec = stream.reconstruct(&frame, &det, &mvs);
+        let mut classes: Vec<PlaneClass> = rec.planes.iter().map(|p| p.class).collect();
+        classes.sort_by_key(|c| c.id());
+        assert_eq!(classes, vec![PlaneClass::Wall, PlaneClass::Floor]);
+        // Full-resolution row y: focal length 120, centre row 95.5.
+        let ceiling_depth = |y: u32| 1.6 * 120.0 / (95.5 - f64::from(y));
+        for (x, y) in [(0u32, 0u32), (100, 10), (255, 31)] {
+            let d = f64::from(*rec.depth.get(x, y));
+            assert!(
+                (d - ceiling_depth(y)).abs() < 1e-3 * ceiling_depth(y),
+                "({x}, {y}): {d} m, not {} m",
+                ceiling_depth(y)
+            );
+        }
+        // The same frame with the wall region made a blank ceiling too: nothing upright to meet.
+        let (mut stream, _) = stream_that_has_seen_the_floor();
+        let mut det = det;
+        det.labels = Raster::from_fn(gw, gh, |_, y| u32::from(y >= 39));
+        det.instances = vec![instance(&(0..39)), instance(&(39..48))];
+        let mvs = floor_line_mvs(&frame, |x, y| {
+            if y < 39 {
+                far * if (x * 7 + y * 3) % 4 < 2 { 1.3 } else { 0.7 }
+            } else {
+                Vec3::new(0.0, 1.0 / 1.5, 0.0)
+            }
+        });
+        let rec = stream.reconstruct(&frame, &det, &mvs);
+        assert_eq!(*rec.depth.get(100, 10), 2.0, "the pixel-planar depth");
     }
 
     #[test]

@@ -1,0 +1,158 @@
+//! Ceilings, placed by where they meet the walls.
+//!
+//! A painted ceiling gives plane MVS nothing to match: its flat cost curves take whatever depth
+//! the edge-aware aggregation carries in, usually the far wall's or beyond (the seed-7 room's
+//! ceiling, `docs/MVS.md`). The walls below it are fixed by the floor they stand on (`contact`),
+//! so where a region above the horizon adjoins a wall in the image, the ray between the two
+//! pixels meets the wall's plane on the ceiling's edge, and those points give the ceiling's height.
+//! The ceiling is none of the paper's 11 classes, so it is not reported as a plane; it serves the
+//! stitched depth only.
+
+use crate::geometry::Intrinsics;
+use crate::raster::Raster;
+use glam::DVec3;
+
+/// Fewest wall-top points for a ceiling.
+const MIN_POINTS: usize = 8;
+/// Points within this relative difference of the median height are inliers …
+const INLIER_BAND: f64 = 0.05;
+/// … and at least this fraction must be: one ceiling, not the tops of walls of several heights or
+/// a boundary between two regions of one wall.
+const MIN_INLIER_FRACTION: f64 = 0.7;
+/// The ceiling lies at least this far above the camera, m …
+pub const MIN_ABOVE_CAMERA_M: f64 = 0.3;
+/// … and, where the camera's height is known, at least this far above the floor, m: a region
+/// boundary across a wall lower down is not a ceiling edge.
+pub const MIN_ABOVE_FLOOR_M: f64 = 1.9;
+
+/// The camera-frame points where the region `mask` (on a grid with intrinsics `k_grid`, box
+/// `bbox` = `[x0, y0, x1, y1)`) meets a wall: for each mask pixel with a 4-neighbour in wall `j`
+/// (`walls` holds `j + 1` at wall pixels, 0 elsewhere), the ray through the midpoint of the two
+/// pixels intersected with that wall's plane `wall_q[j]` (`qᵀX = 1`).
+pub fn wall_contacts(
+    mask: &Raster<bool>,
+    bbox: [u32; 4],
+    walls: &Raster<u16>,
+    wall_q: &[DVec3],
+    k_grid: &Intrinsics,
+) -> Vec<DVec3> {
+    let (w, h) = mask.size();
+    let [x0, y0, x1, y1] = bbox;
+    let mut out = Vec::new();
+    for y in y0..y1.min(h) {
+        for x in x0..x1.min(w) {
+            if !*mask.get(x, y) {
+                continue;
+            }
+            for (dx, dy) in [(1i32, 0i32), (-1, 0), (0, 1), (0, -1)] {
+                let (xx, yy) = (x as i32 + dx, y as i32 + dy);
+                if xx < 0 || yy < 0 || xx >= w as i32 || yy >= h as i32 {
+                    continue;
+                }
+                let label = usize::from(*walls.get(xx as u32, yy as u32));
+                let Some(q) = label.checked_sub(1).and_then(|j| wall_q.get(j)) else {
+                    continue;
+                };
+                let r = k_grid.ray(
+                    f64::from(x) + 0.5 * f64::from(dx),
+                    f64::from(y) + 0.5 * f64::from(dy),
+                );
+                let s = q.dot(r);
+                if s > 0.0 {
+                    out.push(r / s);
+                }
+            }
+        }
+    }
+    out
+}
+
+/// The level plane (`qᵀX = 1`, camera frame, `up` the camera-frame world up) through the wall-top
+/// `contacts`: at their median height above the camera, where enough of them agree on it and it
+/// is high enough (`floor_below`: the camera's height above the floor, where known).
+pub fn ceiling_on_wall_tops(
+    up: DVec3,
+    contacts: &[DVec3],
+    floor_below: Option<f64>,
+) -> Option<DVec3> {
+    if contacts.len() < MIN_POINTS {
+        return None;
+    }
+    let heights: Vec<f64> = contacts.iter().map(|p| p.dot(up)).collect();
+    let h = super::median(heights.clone())?;
+    let min_height = floor_below.map_or(MIN_ABOVE_CAMERA_M, |f| {
+        MIN_ABOVE_CAMERA_M.max(MIN_ABOVE_FLOOR_M - f)
+    });
+    if h < min_height {
+        return None;
+    }
+    let inliers = heights
+        .iter()
+        .filter(|x| (*x - h).abs() <= INLIER_BAND * h)
+        .count();
+    (inliers as f64 >= MIN_INLIER_FRACTION * heights.len() as f64).then_some(up / h)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A 40×30 grid with f = 20 at the centre: a wall at z = 4 (camera looking along +z, up = −y)
+    /// fills rows 10..30, the region above it rows 0..10.
+    fn scene() -> (Raster<bool>, Raster<u16>, Intrinsics) {
+        let k = Intrinsics::new(20.0, 20.0, 19.5, 14.5, 40, 30).unwrap();
+        let mask = Raster::from_fn(40, 30, |_, y| y < 10);
+        let walls = Raster::from_fn(40, 30, |_, y| u16::from(y >= 10));
+        (mask, walls, k)
+    }
+
+    #[test]
+    fn wall_top_points_lie_on_the_wall_at_the_boundary_height() {
+        let (mask, walls, k) = scene();
+        let wall = DVec3::new(0.0, 0.0, 0.25);
+        let points = wall_contacts(&mask, [0, 0, 40, 30], &walls, &[wall], &k);
+        assert_eq!(points.len(), 40, "one per column along the boundary");
+        for p in &points {
+            assert!((p.z - 4.0).abs() < 1e-12, "{p}");
+            // Row 9.5 is 5 rows above the centre row 14.5: y = −5 / 20 × 4 = −1.
+            assert!((p.y + 1.0).abs() < 1e-12, "{p}");
+        }
+    }
+
+    #[test]
+    fn the_ceiling_is_the_level_plane_at_the_median_height() {
+        let (mask, walls, k) = scene();
+        let wall = DVec3::new(0.0, 0.0, 0.25);
+        let points = wall_contacts(&mask, [0, 0, 40, 30], &walls, &[wall], &k);
+        let up = DVec3::new(0.0, -1.0, 0.0);
+        let q = ceiling_on_wall_tops(up, &points, None).unwrap();
+        assert!((q - up / 1.0).length() < 1e-12, "{q}");
+        // With the camera 1.5 m above the floor, a boundary 1 m above the camera (2.5 m above the
+        // floor) is a ceiling; with it 0.5 m above the floor (1.5 m) it is not.
+        assert!(ceiling_on_wall_tops(up, &points, Some(1.5)).is_some());
+        assert!(ceiling_on_wall_tops(up, &points, Some(0.5)).is_none());
+    }
+
+    #[test]
+    fn wall_tops_of_two_heights_give_no_ceiling() {
+        let up = DVec3::new(0.0, -1.0, 0.0);
+        let at = |h: f64, i: usize| DVec3::new(i as f64 * 0.1, -h, 3.0);
+        let split: Vec<DVec3> = (0..10)
+            .map(|i| at(if i < 5 { 1.0 } else { 1.3 }, i))
+            .collect();
+        assert!(ceiling_on_wall_tops(up, &split, None).is_none());
+        let mostly: Vec<DVec3> = (0..10)
+            .map(|i| at(if i < 8 { 1.0 } else { 1.3 }, i))
+            .collect();
+        assert!(ceiling_on_wall_tops(up, &mostly, None).is_some());
+        assert!(
+            ceiling_on_wall_tops(up, &mostly[..7], None).is_none(),
+            "too few points"
+        );
+        let low: Vec<DVec3> = (0..10).map(|i| at(0.2, i)).collect();
+        assert!(
+            ceiling_on_wall_tops(up, &low, None).is_none(),
+            "below 0.3 m above the camera"
+        );
+    }
+}
