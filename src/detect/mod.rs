@@ -126,7 +126,12 @@ pub trait Detector: Send + Sync {
 pub struct RegionConfig {
     /// Detector grid is `1/scale` of the image. By default 4 (the MVS working resolution).
     pub scale: u32,
-    /// Segmentation scale k (colour units): larger gives larger regions. By default 600.
+    /// Segmentation scale k (colour units): larger gives larger regions. By default 400: on
+    /// 100-frame subsets of four 300-frame synthetic rooms (seeds 5 / 1 / 3 / 7), k = 200 / 300 /
+    /// 400 / 500 / 600 / 900 gave mean plane AP 0.633 / 0.643 / 0.642 / 0.641 / 0.637 / 0.617,
+    /// AP@0.2 m 0.522 / 0.541 / 0.545 / 0.543 / 0.539 / 0.519 and semantic mAP 0.429 / 0.436 /
+    /// 0.469 / 0.466 / 0.436 / 0.445 (2026-12-19). Regions that merge back when coplanar cost
+    /// little; a window or a box face merged into the wall behind it is lost.
     pub k: f32,
     /// Smallest region, detector-grid pixels. By default 60 (≈ 0.3 % of a 160×120 grid).
     pub min_size: u32,
@@ -136,7 +141,7 @@ impl Default for RegionConfig {
     fn default() -> Self {
         Self {
             scale: 4,
-            k: 600.0,
+            k: 400.0,
             min_size: 60,
         }
     }
