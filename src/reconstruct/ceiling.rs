@@ -8,6 +8,7 @@
 //! The ceiling is none of the paper's 11 classes, so it is not reported as a plane; it serves the
 //! stitched depth only.
 
+use super::contact;
 use crate::geometry::Intrinsics;
 use crate::raster::Raster;
 use glam::DVec3;
@@ -20,15 +21,13 @@ const INLIER_BAND: f64 = 0.05;
 /// a boundary between two regions of one wall.
 const MIN_INLIER_FRACTION: f64 = 0.7;
 /// The ceiling lies at least this far above the camera, m …
-pub const MIN_ABOVE_CAMERA_M: f64 = 0.3;
+const MIN_ABOVE_CAMERA_M: f64 = 0.3;
 /// … and, where the camera's height is known, at least this far above the floor, m: a region
 /// boundary across a wall lower down is not a ceiling edge.
-pub const MIN_ABOVE_FLOOR_M: f64 = 1.9;
+const MIN_ABOVE_FLOOR_M: f64 = 1.9;
 
-/// The camera-frame points where the region `mask` (on a grid with intrinsics `k_grid`, box
-/// `bbox` = `[x0, y0, x1, y1)`) meets a wall: for each mask pixel with a 4-neighbour in wall `j`
-/// (`walls` holds `j + 1` at wall pixels, 0 elsewhere), the ray through the midpoint of the two
-/// pixels intersected with that wall's plane `wall_q[j]` (`qᵀX = 1`).
+/// The [`contact::boundary_contacts`] of the region `mask` (grid box `bbox`) with the walls:
+/// `walls` holds `j + 1` at the pixels of wall `j`, of plane `wall_q[j]`, and 0 elsewhere.
 pub fn wall_contacts(
     mask: &Raster<bool>,
     bbox: [u32; 4],
@@ -36,35 +35,11 @@ pub fn wall_contacts(
     wall_q: &[DVec3],
     k_grid: &Intrinsics,
 ) -> Vec<DVec3> {
-    let (w, h) = mask.size();
-    let [x0, y0, x1, y1] = bbox;
-    let mut out = Vec::new();
-    for y in y0..y1.min(h) {
-        for x in x0..x1.min(w) {
-            if !*mask.get(x, y) {
-                continue;
-            }
-            for (dx, dy) in [(1i32, 0i32), (-1, 0), (0, 1), (0, -1)] {
-                let (xx, yy) = (x as i32 + dx, y as i32 + dy);
-                if xx < 0 || yy < 0 || xx >= w as i32 || yy >= h as i32 {
-                    continue;
-                }
-                let label = usize::from(*walls.get(xx as u32, yy as u32));
-                let Some(q) = label.checked_sub(1).and_then(|j| wall_q.get(j)) else {
-                    continue;
-                };
-                let r = k_grid.ray(
-                    f64::from(x) + 0.5 * f64::from(dx),
-                    f64::from(y) + 0.5 * f64::from(dy),
-                );
-                let s = q.dot(r);
-                if s > 0.0 {
-                    out.push(r / s);
-                }
-            }
-        }
-    }
-    out
+    contact::boundary_contacts(mask, bbox, k_grid, |x, y| {
+        usize::from(*walls.get(x, y))
+            .checked_sub(1)
+            .and_then(|j| wall_q.get(j).copied())
+    })
 }
 
 /// The level plane (`qᵀX = 1`, camera frame, `up` the camera-frame world up) through the wall-top

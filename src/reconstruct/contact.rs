@@ -35,16 +35,15 @@ const MIN_SPREAD_M: f64 = 0.3;
 /// … and turned by at most this, degrees.
 const MAX_TURN_DEG: f64 = 10.0;
 
-/// The camera-frame points where the plane with `mask` (on a grid with intrinsics `k_grid`, box
-/// `bbox` = `[x0, y0, x1, y1)`) meets the floor: for each mask pixel with a 4-neighbour in the
-/// floor (`floor` marks floor pixels), the ray through the midpoint of the two pixels intersected
-/// with the floor plane `floor_q` (`qᵀX = 1`).
-pub fn floor_contacts(
+/// The camera-frame points where the region `mask` (on a grid with intrinsics `k_grid`, box
+/// `bbox` = `[x0, y0, x1, y1)`) meets neighbours of known plane: for each mask pixel with a
+/// 4-neighbour outside the mask for which `plane_at` gives a plane (`qᵀX = 1`), the ray through
+/// the midpoint of the two pixels intersected with that plane, where it lies ahead.
+pub fn boundary_contacts(
     mask: &Raster<bool>,
     bbox: [u32; 4],
-    floor: &Raster<bool>,
     k_grid: &Intrinsics,
-    floor_q: DVec3,
+    plane_at: impl Fn(u32, u32) -> Option<DVec3>,
 ) -> Vec<DVec3> {
     let (w, h) = mask.size();
     let [x0, y0, x1, y1] = bbox;
@@ -59,14 +58,18 @@ pub fn floor_contacts(
                 if xx < 0 || yy < 0 || xx >= w as i32 || yy >= h as i32 {
                     continue;
                 }
-                if !*floor.get(xx as u32, yy as u32) || *mask.get(xx as u32, yy as u32) {
+                let (xx, yy) = (xx as u32, yy as u32);
+                if *mask.get(xx, yy) {
                     continue;
                 }
+                let Some(q) = plane_at(xx, yy) else {
+                    continue;
+                };
                 let r = k_grid.ray(
                     f64::from(x) + 0.5 * f64::from(dx),
                     f64::from(y) + 0.5 * f64::from(dy),
                 );
-                let s = floor_q.dot(r);
+                let s = q.dot(r);
                 if s > 0.0 {
                     out.push(r / s);
                 }
@@ -74,6 +77,20 @@ pub fn floor_contacts(
         }
     }
     out
+}
+
+/// The [`boundary_contacts`] of the region `mask` with the floor (`floor` marks floor pixels, of
+/// plane `floor_q`).
+pub fn floor_contacts(
+    mask: &Raster<bool>,
+    bbox: [u32; 4],
+    floor: &Raster<bool>,
+    k_grid: &Intrinsics,
+    floor_q: DVec3,
+) -> Vec<DVec3> {
+    boundary_contacts(mask, bbox, k_grid, |x, y| {
+        (*floor.get(x, y)).then_some(floor_q)
+    })
 }
 
 /// A plane refitted to its floor contact.
