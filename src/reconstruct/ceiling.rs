@@ -26,6 +26,11 @@ const MIN_ABOVE_CAMERA_M: f64 = 0.3;
 /// boundary across a wall lower down is not a ceiling edge.
 const MIN_ABOVE_FLOOR_M: f64 = 1.9;
 
+/// A region whose matched inverse depth is more than this many times the ceiling's …
+const IN_FRONT_FACTOR: f64 = 2.0;
+/// … in more than this fraction of its pixels lies in front of the ceiling, not on it.
+const IN_FRONT_FRACTION: f64 = 0.5;
+
 /// The [`contact::boundary_contacts`] of the region `mask` (grid box `bbox`) with the walls:
 /// `walls` holds `j + 1` at the pixels of wall `j`, of plane `wall_q[j]`, and 0 elsewhere.
 pub fn wall_contacts(
@@ -66,6 +71,21 @@ pub fn ceiling_on_wall_tops(
         .filter(|x| (*x - h).abs() <= INLIER_BAND * h)
         .count();
     (inliers as f64 >= MIN_INLIER_FRACTION * heights.len() as f64).then_some(up / h)
+}
+
+/// Whether a region is mostly seen well in front of the ceiling `q` (`qᵀX = 1`, camera frame):
+/// `pixels` gives each of its pixels' ray and matched inverse depth along it (`s` with the
+/// pixel's point at `ray / s`). A blank ceiling's matched depth is noise, mostly carried in from
+/// the walls below, which lie beyond it along upward rays; a near object above the horizon (the
+/// lamp globe of `recordings/synth_room1`: 90 % of its pixels under half the ceiling's depth,
+/// the ceilings of that sequence 0–15 %) is matched in front of it.
+pub fn mostly_in_front(q: DVec3, pixels: impl Iterator<Item = (DVec3, f64)>) -> bool {
+    let (mut n, mut in_front) = (0usize, 0usize);
+    for (ray, s) in pixels {
+        n += 1;
+        in_front += usize::from(s.is_finite() && s > IN_FRONT_FACTOR * q.dot(ray));
+    }
+    in_front as f64 > IN_FRONT_FRACTION * n as f64
 }
 
 #[cfg(test)]
@@ -129,5 +149,24 @@ mod tests {
             ceiling_on_wall_tops(up, &low, None).is_none(),
             "below 0.3 m above the camera"
         );
+    }
+
+    #[test]
+    fn a_region_matched_well_in_front_of_the_ceiling_is_not_the_ceiling() {
+        // Ceiling 2 m above the camera (up = −y); rays 45° up meet it 2 m ahead (s = 0.5 at z).
+        let q = DVec3::new(0.0, -0.5, 0.0);
+        let ray = DVec3::new(0.0, -1.0, 1.0);
+        assert!((q.dot(ray) - 0.5).abs() < 1e-12);
+        let region = |near: usize, s_near: f64| {
+            (0..10).map(move |i| (ray, if i < near { s_near } else { 0.4 }))
+        };
+        // Six of ten pixels at 0.4 m depth (s = 2.5 > 2 × 0.5): in front.
+        assert!(mostly_in_front(q, region(6, 2.5)));
+        // Five of ten is not more than half; six at 1.1 m (s = 0.9 < 2 × 0.5) are not far
+        // enough in front.
+        assert!(!mostly_in_front(q, region(5, 2.5)));
+        assert!(!mostly_in_front(q, region(6, 0.9)));
+        // Unmatched pixels (NaN) count as not in front.
+        assert!(!mostly_in_front(q, region(6, f64::NAN)));
     }
 }

@@ -975,6 +975,19 @@ fn reconstruct_with_up(
             }
             let contacts = ceiling::wall_contacts(&k.mask, k.bbox, &walls, &wall_q, &k_grid);
             if let Some(q) = ceiling::ceiling_on_wall_tops(up, &contacts, camera_height) {
+                // A near object above the horizon (a lamp globe) whose matched depth lies well
+                // in front of the ceiling is not the ceiling: the ceiling is what lies farthest
+                // along an upward ray.
+                let pixels = (k.bbox[1]..k.bbox[3])
+                    .flat_map(|y| (k.bbox[0]..k.bbox[2]).map(move |x| (x, y)))
+                    .filter(|&(x, y)| *k.mask.get(x, y))
+                    .map(|(x, y)| {
+                        let r = ray(x, y);
+                        (r, f64::from(q_at(x, y).dot(r.as_vec3())))
+                    });
+                if ceiling::mostly_in_front(q, pixels) {
+                    continue;
+                }
                 k.q = q;
                 k.planar = true;
             }
@@ -2044,6 +2057,19 @@ mod tests {
             } else {
                 Vec3::new(0.0, 1.0 / 1.5, 0.0)
             }
+        });
+        let rec = stream.reconstruct(&frame, &det, &mvs);
+        assert_eq!(*rec.depth.get(100, 10), 2.0, "the pixel-planar depth");
+        // The same wall with a near object above the horizon, matched (noisily) 0.5 m away: in
+        // front of the 2.0–3.0 m ceiling, so it is no ceiling and keeps the pixel depth.
+        let (mut stream, _) = stream_that_has_seen_the_floor();
+        det.labels = Raster::from_fn(gw, gh, |_, y| region(y));
+        det.instances = rows.iter().map(instance).collect();
+        let near = Vec3::new(0.0, 0.0, 2.0);
+        let mvs = floor_line_mvs(&frame, |x, y| match region(y) {
+            0 => near * if (x * 7 + y * 3) % 4 < 2 { 1.3 } else { 0.7 },
+            1 => Vec3::new(0.0, 0.0, 1.0 / 3.0),
+            _ => Vec3::new(0.0, 1.0 / 1.5, 0.0),
         });
         let rec = stream.reconstruct(&frame, &det, &mvs);
         assert_eq!(*rec.depth.get(100, 10), 2.0, "the pixel-planar depth");
