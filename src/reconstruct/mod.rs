@@ -855,6 +855,17 @@ fn reconstruct_with_up(
                 .filter(|r| *r <= max_residual)
                 .map(|r| (q, held_n.is_some(), line_n, r))
         };
+        // The two walls of a region standing on a floor corner (`contact::corner_on_floor_lines`),
+        // each side of the corner's vertical settled on its line within `max_residual`.
+        let min_area = (config.min_area * n_grid as f32) as usize;
+        let split_corner =
+            |k: &Kept, corner: &contact::FloorCorner, contacts: &[DVec3], max_residual| {
+                let settle = |piece: &Raster<bool>, bbox, wall: &contact::CornerWall| {
+                    let points: Vec<DVec3> = wall.points.iter().map(|&i| contacts[i]).collect();
+                    settle_on_line(wall.plane, &points, piece, bbox, max_residual)
+                };
+                split_at_corner(k, corner, &k_grid, up, min_area, settle)
+            };
         let mut corner_pieces: Vec<Kept> = Vec::new();
         for k in &mut kept {
             // Clamped: a plane snapped level has |n·up| a rounding error above 1.
@@ -887,15 +898,21 @@ fn reconstruct_with_up(
                 } else if let Some(corner) = contact::corner_on_floor_lines(up, &contacts) {
                     // It stands on two lines that meet: two walls of a corner (or two faces of
                     // a box) of one colour. Each side of the corner's vertical takes its line.
-                    let min_area = (config.min_area * n_grid as f32) as usize;
-                    let settle = |piece: &Raster<bool>, bbox, wall: &contact::CornerWall| {
-                        let points: Vec<DVec3> = wall.points.iter().map(|&i| contacts[i]).collect();
-                        settle_on_line(wall.plane, &points, piece, bbox, SLANTED_MAX_RESIDUAL)
-                    };
-                    corner_pieces
-                        .extend(split_at_corner(k, &corner, &k_grid, up, min_area, settle));
+                    corner_pieces.extend(split_corner(k, &corner, &contacts, SLANTED_MAX_RESIDUAL));
                 }
                 continue;
+            }
+            // An upright plane standing on a corner: two blank walls of one colour pooled into
+            // one plane between them (their few matched pixels fit it). Split where both sides
+            // fit their lines as an upright plane must (`TURNED_MAX_RESIDUAL`). Seed 5, frames
+            // 240–299: AP 0.643 → 0.657, AP@0.2 m 0.432 → 0.468, stitched AbsRel 0.060 → 0.056.
+            if let Some(corner) = contact::corner_on_floor_lines(up, &contacts) {
+                let pieces = split_corner(k, &corner, &contacts, TURNED_MAX_RESIDUAL);
+                if pieces.len() == 2 {
+                    corner_pieces.extend(pieces);
+                    k.planar = false;
+                    continue;
+                }
             }
             let refit = contact::refit_on_floor(k.q, up, &contacts);
             // An upright plane off the wall directions whose contact line turns it further than a
@@ -2002,6 +2019,82 @@ mod tests {
         assert_eq!(class_near_3m(&alone), Some(PlaneClass::Picture));
         let rec = stream.reconstruct(&frame, &det, &mvs);
         assert_eq!(class_near_3m(&rec), Some(PlaneClass::Box));
+    }
+
+    /// Two blank walls of one colour meeting in a corner, one region: a back wall z = 4 and a side
+    /// wall x = 1.1 (camera frame; the corner's vertical at grid column 39.75). Only a band of
+    /// columns 38–40 by the corner is matched, so the region pools to one upright plane between
+    /// the walls (x + z = 5.1) that its matched pixels fit. It stands on the two floor lines and
+    /// is cut into its two walls.
+    #[test]
+    fn an_upright_plane_standing_on_a_corner_is_cut_into_its_two_walls() {
+        let (mut stream, _) = stream_that_has_seen_the_floor();
+        let frame = floor_line_frame();
+        let (gw, gh) = (64u32, 48u32);
+        let ray = |x: u32, y: u32| {
+            DVec3::new(
+                (f64::from(x) - 31.5) / 30.0,
+                (f64::from(y) - 23.5) / 30.0,
+                1.0,
+            )
+        };
+        // The floor (y = 1.5) inside the room (x ≤ 1.1, z ≤ 4), the walls elsewhere.
+        let on_floor = |x: u32, y: u32| {
+            let r = ray(x, y);
+            r.y > 0.0 && {
+                let t = 1.5 / r.y;
+                t * r.x <= 1.1 && t <= 4.0
+            }
+        };
+        let floor = Raster::from_fn(gw, gh, on_floor);
+        let walls = Raster::from_fn(gw, gh, |x, y| !on_floor(x, y));
+        let det = Detections {
+            frame_id: 3,
+            scale: 4,
+            labels: Raster::from_fn(gw, gh, |x, y| u32::from(on_floor(x, y))),
+            instances: vec![
+                instance_of(walls, [0, 0, 256, 192]),
+                instance_of(floor, [0, 0, 256, 192]),
+            ],
+        };
+        let between = Vec3::splat(1.0 / 5.1).with_y(0.0);
+        let mut mvs = floor_line_mvs(&frame, |x, y| {
+            if on_floor(x, y) {
+                Vec3::new(0.0, 1.0 / 1.5, 0.0)
+            } else {
+                between
+            }
+        });
+        mvs.matchability_work = Raster::from_fn(gw, gh, |x, y| {
+            if on_floor(x, y) || (38..41).contains(&x) {
+                0.4
+            } else {
+                0.0
+            }
+        });
+        let rec = stream.reconstruct(&frame, &det, &mvs);
+        let mut walls: Vec<DVec3> = rec
+            .planes
+            .iter()
+            .filter(|p| p.class == PlaneClass::Wall)
+            .map(|p| -p.plane.p)
+            .collect();
+        walls.sort_by(|a, b| a.x.total_cmp(&b.x));
+        assert_eq!(walls.len(), 2, "{walls:?}");
+        // Within the grid's discretisation of the floor lines (a grid row is 0.36 m of depth at
+        // the back wall): normals within 2°, distances within 5 %.
+        for (q, wall) in walls.iter().zip([DVec3::Z * 0.25, DVec3::X / 1.1]) {
+            let angle = q
+                .normalize_or_zero()
+                .dot(wall.normalize_or_zero())
+                .acos()
+                .to_degrees();
+            let distance = (q.length() / wall.length() - 1.0).abs();
+            assert!(angle < 2.0 && distance < 0.05, "{q} for {wall}");
+        }
+        // Full-resolution (180, 40) is on the side wall: z = 1.1 / ((180 − 127.5) / 120).
+        let d = f64::from(*rec.depth.get(180, 40));
+        assert!((d - 1.1 * 120.0 / 52.5).abs() < 0.02, "{d}");
     }
 
     /// A blank ceiling over a wall 3 m away that stands on the floor: the ceiling's MVS depth is
