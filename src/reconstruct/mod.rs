@@ -762,14 +762,20 @@ fn reconstruct_with_up(
         .filter(|k| k.planar && k.area as f64 > 0.03 * n_grid as f64)
         .filter_map(|k| Some((horizontal_below(k.q)?, k.area as f64 / n_grid as f64, k)))
         .max_by(|a, b| a.0.total_cmp(&b.0));
-    let own_height = lowest.map(|(dist, _, _)| dist);
+    // The camera's height above it from the region's near points rather than its pooled plane
+    // (whose least squares weigh every pixel alike), both for the stream's floor (which fixes the
+    // contact refits, whose distance error is the floor's relative error times the wall's depth)
+    // and for this frame's own: a stream starting at seed 5's frame 240 sees a sofa seat as its
+    // lowest surface, near points 1.1 m below the camera, pooled plane 2.0–2.5 m (classes of
+    // frames 240–299, semantic mAP 0.562 → 0.621 with the near height).
+    let lowest = lowest.map(|(dist, weight, k)| {
+        let near = up_cam.and_then(|up_c| near_height(k, up_c, &q_at, &ray, &reliable_at));
+        (near.unwrap_or(dist), weight)
+    });
+    let own_height = lowest.map(|(height, _)| height);
     // The camera's height above the floor the stream has seen before this frame.
     let stream_height = world_up.and_then(|up| Some(pose.translation.dot(up) - floor.floor(up)?));
-    if let (Some(up), Some(up_c), Some((dist, weight, k))) = (world_up, up_cam, lowest) {
-        // The height from the region's near points rather than its pooled plane (whose least
-        // squares weigh every pixel alike): the stream floor fixes the contact refits, whose
-        // distance error is the floor's relative error times the wall's depth.
-        let height = near_height(k, up_c, &q_at, &ray, &reliable_at).unwrap_or(dist);
+    if let (Some(up), Some((height, weight))) = (world_up, lowest) {
         floor.observe(up, pose.translation.dot(up) - height, weight);
     }
     // A frame's lowest surface farther than FLOOR_HEIGHT_M from the stream's floor is not the
@@ -1842,6 +1848,29 @@ mod tests {
         }
         let floor = stream.floor.floor(DVec3::Z).unwrap();
         assert!(floor.abs() < 1e-6, "stream floor at {floor} m");
+    }
+
+    /// A lone frame (no stream floor) whose floor's far row (grid row 9) is matched 18 % too far:
+    /// the pooled floor plane leans away (1.545 m below the camera), but the camera's height
+    /// comes from the near floor points (1.5 m), so a surface 0.93 m below the camera is 0.57 m
+    /// high, a seat (0.35–0.6 m), not a table as by the pooled floor (0.615 m).
+    #[test]
+    fn a_frames_own_camera_height_comes_from_its_near_floor_points() {
+        let config = ReconstructConfig {
+            world_up: Some([0.0, 0.0, 1.0]),
+            ..Default::default()
+        };
+        let (frame, det, mut mvs) = level_surfaces(0, &[(0.0, 9..12), (0.57, 7..9)]);
+        mvs.planes_work = Raster::from_fn(16, 12, |x, y| {
+            let p = *mvs.planes_work.get(x, y);
+            p.map(|v| v * if y == 9 { 0.85 } else { 1.0 })
+        });
+        let rec = reconstruct(&frame, &det, &mvs, &config);
+        let floor = rec.planes.iter().find(|p| p.class == PlaneClass::Floor);
+        let pooled = floor.map(|p| 1.0 / p.plane.p.length());
+        assert!(pooled.is_some_and(|d| d > 1.54), "floor at {pooled:?} m");
+        let seat = rec.planes.iter().find(|p| p.class != PlaneClass::Floor);
+        assert_eq!(seat.map(|p| p.class), Some(PlaneClass::BedSofa));
     }
 
     /// A table top filling the view is the frame's lowest surface; on its own it is taken for the
