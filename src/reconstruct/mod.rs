@@ -134,6 +134,12 @@ const TURNED_MAX_RESIDUAL: f32 = 0.15;
 /// F-score 0.79 → 0.70, a far wall 5.4 cm off): contact refits of far walls carried the floor's
 /// error, magnified.
 const TURNED_MAX_DEG: f64 = 45.0;
+/// An upright plane must rise from the floor: the median height above the stream's floor of its
+/// pixels' points on the plane is at least this, metres. Patches of floor given an upright plane
+/// (by MVS or by their floor-contact line) meet it below the floor: on the seed-3 300-frame room
+/// such patches, at the bottom of the view, made a false 0.67 m² upright plane in the map (its
+/// observations' points 1–7 cm below the floor on average; map precision 0.600 → 0.750 there).
+const UPRIGHT_MIN_HEIGHT_M: f64 = 0.05;
 /// A non-planar region is taken for the stream's floor where at least this share of its pixels'
 /// rays meet that floor ahead of the camera and their median residual to it is within the
 /// planarity gate.
@@ -945,6 +951,31 @@ fn reconstruct_with_up(
             }
         }
         kept.extend(corner_pieces);
+        // An upright plane rises from the floor: one whose pixels meet it mostly below the floor
+        // (a strip of floor given an upright plane) is no surface.
+        let upright_sin = contact::UPRIGHT_DEG.to_radians().sin();
+        for k in kept.iter_mut().filter(|k| k.planar) {
+            if !k
+                .q
+                .try_normalize()
+                .is_some_and(|n| n.dot(up).abs() < upright_sin)
+            {
+                continue;
+            }
+            let mut heights = Vec::new();
+            for y in k.bbox[1]..k.bbox[3] {
+                for x in k.bbox[0]..k.bbox[2] {
+                    let r = ray(x, y);
+                    let s = k.q.dot(r);
+                    if *k.mask.get(x, y) && s > 0.0 {
+                        heights.push(up.dot(r / s) + stream_h);
+                    }
+                }
+            }
+            if median(heights).is_none_or(|h| h < UPRIGHT_MIN_HEIGHT_M) {
+                k.planar = false;
+            }
+        }
     }
 
     // A region above the horizon whose plane is neither upright nor level below the camera (a
@@ -2124,6 +2155,56 @@ mod tests {
         // Full-resolution (180, 40) is on the side wall: z = 1.1 / ((180 − 127.5) / 120).
         let d = f64::from(*rec.depth.get(180, 40));
         assert!((d - 1.1 * 120.0 / 52.5).abs() < 0.02, "{d}");
+    }
+
+    /// A patch of floor at the bottom of the view (grid rows 40–47, columns 16–47) matched as an
+    /// upright plane 3 m ahead: its pixels meet that plane 0.15–0.85 m below the floor, so it is no
+    /// surface and is not reported; the floor around it is.
+    #[test]
+    fn an_upright_plane_seen_below_the_floor_is_not_a_surface() {
+        let (mut stream, _) = stream_that_has_seen_the_floor();
+        let frame = floor_line_frame();
+        let (gw, gh) = (64u32, 48u32);
+        let patch = |x: u32, y: u32| (40..48).contains(&y) && (16..48).contains(&x);
+        let floor = Raster::from_fn(gw, gh, |x, y| y >= 24 && !patch(x, y));
+        let wall = Raster::from_fn(gw, gh, |_, y| y < 24);
+        let det = Detections {
+            frame_id: 3,
+            scale: 4,
+            labels: Raster::from_fn(
+                gw,
+                gh,
+                |x, y| {
+                    if patch(x, y) { 2 } else { u32::from(y >= 24) }
+                },
+            ),
+            instances: vec![
+                instance_of(wall, [0, 0, 256, 96]),
+                instance_of(floor, [0, 96, 256, 192]),
+                instance_of(Raster::from_fn(gw, gh, patch), [64, 160, 192, 192]),
+            ],
+        };
+        let mvs = floor_line_mvs(&frame, |x, y| {
+            if patch(x, y) || y < 24 {
+                Vec3::new(0.0, 0.0, 1.0 / 3.0)
+            } else {
+                Vec3::new(0.0, 1.0 / 1.5, 0.0)
+            }
+        });
+        let rec = stream.reconstruct(&frame, &det, &mvs);
+        let patch_planes = rec
+            .planes
+            .iter()
+            .filter(|p| *p.mask.get(30, 44) && !*p.mask.get(30, 30))
+            .count();
+        assert_eq!(
+            patch_planes,
+            0,
+            "{:?}",
+            rec.planes.iter().map(|p| p.class).collect::<Vec<_>>()
+        );
+        assert!(rec.planes.iter().any(|p| p.class == PlaneClass::Floor));
+        assert!(rec.planes.iter().any(|p| p.class == PlaneClass::Wall));
     }
 
     /// A blank ceiling over a wall 3 m away that stands on the floor: the ceiling's MVS depth is
