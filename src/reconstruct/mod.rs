@@ -137,8 +137,9 @@ const TURNED_MAX_DEG: f64 = 45.0;
 /// An upright plane must rise from the floor: the median height above the stream's floor of its
 /// pixels' points on the plane is at least this, metres. Patches of floor given an upright plane
 /// (by MVS or by their floor-contact line) meet it below the floor: on the seed-3 300-frame room
-/// such patches, at the bottom of the view, made a false 0.67 m² upright plane in the map (its
-/// observations' points 1–7 cm below the floor on average; map precision 0.600 → 0.750 there).
+/// such patches (floor tiles, in the dumps), mostly in the lower half of the view, made a false
+/// 0.67 m² upright plane in the map (21 of its 22 observations' points 3–7 cm below the floor on
+/// average, one 9 cm above; map precision 0.600 → 0.750 there).
 const UPRIGHT_MIN_HEIGHT_M: f64 = 0.05;
 /// A non-planar region is taken for the stream's floor where at least this share of its pixels'
 /// rays meet that floor ahead of the camera and their median residual to it is within the
@@ -772,7 +773,7 @@ fn reconstruct_with_up(
     // (whose least squares weigh every pixel alike), both for the stream's floor (which fixes the
     // contact refits, whose distance error is the floor's relative error times the wall's depth)
     // and for this frame's own: a stream starting at seed 5's frame 240 sees a sofa seat as its
-    // lowest surface, near points 1.1 m below the camera, pooled plane 2.0–2.5 m (classes of
+    // lowest surface, near points 1.1 m below the camera, pooled plane 1.96–2.48 m (classes of
     // frames 240–299, semantic mAP 0.562 → 0.621 with the near height).
     let lowest = lowest.map(|(dist, weight, k)| {
         let near = up_cam.and_then(|up_c| near_height(k, up_c, &q_at, &ray, &reliable_at));
@@ -962,17 +963,8 @@ fn reconstruct_with_up(
             {
                 continue;
             }
-            let mut heights = Vec::new();
-            for y in k.bbox[1]..k.bbox[3] {
-                for x in k.bbox[0]..k.bbox[2] {
-                    let r = ray(x, y);
-                    let s = k.q.dot(r);
-                    if *k.mask.get(x, y) && s > 0.0 {
-                        heights.push(up.dot(r / s) + stream_h);
-                    }
-                }
-            }
-            if median(heights).is_none_or(|h| h < UPRIGHT_MIN_HEIGHT_M) {
+            let heights = k.points_on_plane(&ray).map(|p| up.dot(p) + stream_h);
+            if median(heights.collect()).is_none_or(|h| h < UPRIGHT_MIN_HEIGHT_M) {
                 k.planar = false;
             }
         }
@@ -1032,13 +1024,10 @@ fn reconstruct_with_up(
                 // A near object above the horizon (a lamp globe) whose matched depth lies well
                 // in front of the ceiling is not the ceiling: the ceiling is what lies farthest
                 // along an upward ray.
-                let pixels = (k.bbox[1]..k.bbox[3])
-                    .flat_map(|y| (k.bbox[0]..k.bbox[2]).map(move |x| (x, y)))
-                    .filter(|&(x, y)| *k.mask.get(x, y))
-                    .map(|(x, y)| {
-                        let r = ray(x, y);
-                        (r, f64::from(q_at(x, y).dot(r.as_vec3())))
-                    });
+                let pixels = k.pixels().map(|(x, y)| {
+                    let r = ray(x, y);
+                    (r, f64::from(q_at(x, y).dot(r.as_vec3())))
+                });
                 if ceiling::mostly_in_front(q, pixels) {
                     continue;
                 }
@@ -1173,21 +1162,10 @@ fn furniture_face_class(
     ray: &impl Fn(u32, u32) -> DVec3,
 ) -> Option<PlaneClass> {
     let along = up.cross(k.q).try_normalize()?;
-    let (mut heights, mut offsets) = (Vec::new(), Vec::new());
-    for y in k.bbox[1]..k.bbox[3] {
-        for x in k.bbox[0]..k.bbox[2] {
-            if !*k.mask.get(x, y) {
-                continue;
-            }
-            let r = ray(x, y);
-            let s = k.q.dot(r);
-            if s > 0.0 {
-                let point = r / s;
-                heights.push(camera_height + up.dot(point));
-                offsets.push(along.dot(point));
-            }
-        }
-    }
+    let (mut heights, mut offsets): (Vec<f64>, Vec<f64>) = k
+        .points_on_plane(ray)
+        .map(|point| (camera_height + up.dot(point), along.dot(point)))
+        .unzip();
     if heights.len() < FACE_MIN_FLOOR_CONTACTS {
         return None;
     }
@@ -1300,6 +1278,30 @@ struct Kept {
     colour: DVec3,
     bbox: [u32; 4],
 }
+
+impl Kept {
+    /// Its mask's grid pixels, row by row.
+    fn pixels(&self) -> impl Iterator<Item = (u32, u32)> + '_ {
+        let [x0, y0, x1, y1] = self.bbox;
+        (y0..y1)
+            .flat_map(move |y| (x0..x1).map(move |x| (x, y)))
+            .filter(|&(x, y)| *self.mask.get(x, y))
+    }
+
+    /// The camera-frame points where its pixels' rays (`ray` of a grid pixel) meet its plane,
+    /// for the pixels whose ray meets it ahead.
+    fn points_on_plane<'a>(
+        &'a self,
+        ray: &'a impl Fn(u32, u32) -> DVec3,
+    ) -> impl Iterator<Item = DVec3> + 'a {
+        self.pixels().filter_map(move |(x, y)| {
+            let r = ray(x, y);
+            let s = self.q.dot(r);
+            (s > 0.0).then(|| r / s)
+        })
+    }
+}
+
 /// Image-area fraction at which a reconstructed plane is as likely right as wrong, and how steeply
 /// the odds grow with area: `odds = (area / SCORE_HALF_AREA)^SCORE_AREA_EXPONENT`. Fitted by
 /// logistic regression (Newton) to 2 805 planes of four synthetic rooms (seeds 1, 3, 5, 7; 100
@@ -2091,13 +2093,8 @@ mod tests {
         let (mut stream, _) = stream_that_has_seen_the_floor();
         let frame = floor_line_frame();
         let (gw, gh) = (64u32, 48u32);
-        let ray = |x: u32, y: u32| {
-            DVec3::new(
-                (f64::from(x) - 31.5) / 30.0,
-                (f64::from(y) - 23.5) / 30.0,
-                1.0,
-            )
-        };
+        let k_grid = frame.intrinsics.downscaled(4);
+        let ray = |x: u32, y: u32| k_grid.ray(f64::from(x), f64::from(y));
         // The floor (y = 1.5) inside the room (x ≤ 1.1, z ≤ 4), the walls elsewhere.
         let on_floor = |x: u32, y: u32| {
             let r = ray(x, y);
