@@ -117,6 +117,13 @@ const LEVEL_DEG: f64 = 25.0;
 /// 0.3 and no check gave AP@0.2 m 0.464 / 0.466 / 0.466 and seed-5 stitched AbsRel
 /// 0.0402 / 0.0387 / 0.0419.
 const SLANTED_MAX_RESIDUAL: f32 = 0.3;
+/// … unless under this fraction of its pixels are reliable (`min_matchability`): a blank region,
+/// whose matched pixels lie on its outline and take the depth of what occludes it. In the seed-3
+/// room a white wall behind a lamp (frame 250) had 2.4 % reliable pixels and a residual of 0.91 to
+/// its contact line, which lay within 1 cm of the GT wall (the other regions of that frame:
+/// 6.5–74 %). Measured on four 300-frame rooms (100 frames each): 0.05, 0.1 and 0.2 gave mean
+/// plane AP 0.631 / 0.632 / 0.632 and seed-7 stitched AbsRel 0.0472 / 0.0502 / 0.0502.
+const BLANK_MAX_RELIABLE: f64 = 0.05;
 /// An upright plane off the wall directions takes the plane of its floor-contact line, turned
 /// further than a refit may ([`contact`]'s 10°), where its pixels' median residual to it is at
 /// most this (it fits them: plane MVS turned the azimuth, it did not fail) … Measured on four
@@ -903,7 +910,16 @@ fn reconstruct_with_up(
             if !upright {
                 // A slanted or non-planar region standing on the floor: plane MVS failed on it (a
                 // blank or far wall), and the line it stands on gives its plane.
-                if let Some((q, held, line_n)) = on_floor_line(k, SLANTED_MAX_RESIDUAL) {
+                // A blank region's matched pixels lie on its outline, where they take the depth of
+                // whatever occludes it (a lamp globe before a white wall): they cannot refute its
+                // line.
+                let reliable = k.pixels().filter(|&(x, y)| reliable_at(x, y)).count();
+                let max_residual = if (reliable as f64) < BLANK_MAX_RELIABLE * k.area as f64 {
+                    f32::INFINITY
+                } else {
+                    SLANTED_MAX_RESIDUAL
+                };
+                if let Some((q, held, line_n)) = on_floor_line(k, max_residual) {
                     k.q = q;
                     k.held = held;
                     k.contact_normal = Some(line_n);
@@ -1989,6 +2005,66 @@ mod tests {
             rec.planes.iter().map(|p| p.class).collect::<Vec<_>>()
         );
         let q = -upright[0].plane.p;
+        let angle = q.angle_between(wall.as_dvec3()).to_degrees();
+        assert!(angle < 0.5, "normal off by {angle}°");
+        assert!(
+            (1.0 / q.length() - 3.0).abs() < 0.05,
+            "{} m",
+            1.0 / q.length()
+        );
+    }
+
+    #[test]
+    fn a_blank_region_standing_on_the_floor_takes_its_floor_line_whatever_its_outline_matched() {
+        // The wall of the test above, now blank: its only reliable pixels are two columns (3 %)
+        // where it meets a pole 1 m before the camera, and they carry the pole's depth.
+        let (mut stream, _) = stream_that_has_seen_the_floor();
+        let frame = floor_line_frame();
+        let (gw, gh) = (64u32, 48u32);
+        let wall_rows = 0..39u32;
+        let outline = 31..33u32;
+        let wall = Vec3::new(0.0, 0.0, 1.0 / 3.0);
+        let pole = Vec3::new(0.0, 0.0, 1.0);
+        let floor = Vec3::new(0.0, 1.0 / 1.5, 0.0);
+        let instance = |rows: std::ops::Range<u32>| {
+            let bbox = [0, rows.start * 4, 256, rows.end * 4];
+            instance_of(Raster::from_fn(gw, gh, |_, y| rows.contains(&y)), bbox)
+        };
+        let det = Detections {
+            frame_id: 3,
+            scale: 4,
+            labels: Raster::from_fn(gw, gh, |_, y| u32::from(!wall_rows.contains(&y))),
+            instances: vec![instance(wall_rows.clone()), instance(39..48)],
+        };
+        let mut mvs = floor_line_mvs(&frame, |x, y| {
+            if !wall_rows.contains(&y) {
+                floor
+            } else if outline.contains(&x) {
+                pole
+            } else {
+                wall * if (x * 7 + y * 3) % 4 < 2 { 1.15 } else { 0.85 }
+            }
+        });
+        mvs.matchability_work = Raster::from_fn(gw, gh, |x, y| {
+            if wall_rows.contains(&y) && !outline.contains(&x) {
+                0.0
+            } else {
+                0.4
+            }
+        });
+        let rec = stream.reconstruct(&frame, &det, &mvs);
+        let walls: Vec<&ReconstructedPlane> = rec
+            .planes
+            .iter()
+            .filter(|p| p.class == PlaneClass::Wall)
+            .collect();
+        assert_eq!(
+            walls.len(),
+            1,
+            "{:?}",
+            rec.planes.iter().map(|p| p.class).collect::<Vec<_>>()
+        );
+        let q = -walls[0].plane.p;
         let angle = q.angle_between(wall.as_dvec3()).to_degrees();
         assert!(angle < 0.5, "normal off by {angle}°");
         assert!(
