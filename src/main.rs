@@ -559,7 +559,7 @@ fn run(cli: Cli) -> Result<ExitCode> {
                     {
                         let nearest = match &g.nearest {
                             Some(n) => format!(
-                                "nearest map plane {} ({}, {} sightings) {:.2} m off, {:.1}° apart",
+                                "nearest map plane {} ({}, {} sightings, {} certain, cameras {:.2} m apart at {:.1} m) {:.2} m off, {:.1}° apart",
                                 n.map_id,
                                 if n.confirmed {
                                     "confirmed"
@@ -567,6 +567,9 @@ fn run(cli: Cli) -> Result<ExitCode> {
                                     "tentative"
                                 },
                                 n.observations,
+                                n.certain_observations,
+                                n.view_span_m,
+                                n.mean_depth_m,
                                 n.offset_m,
                                 n.angle_deg
                             ),

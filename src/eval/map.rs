@@ -106,6 +106,12 @@ pub struct PlaneMatch {
     pub confirmed: bool,
     /// Its sightings.
     pub observations: u32,
+    /// Of those, the certain ones (the ones that confirm an unusual orientation).
+    pub certain_observations: u32,
+    /// Largest distance between the cameras that saw it, m (confirmation needs enough of it).
+    pub view_span_m: f64,
+    /// Mean viewing depth of its sightings, m.
+    pub mean_depth_m: f64,
     /// Normal angle, degrees.
     pub angle_deg: f64,
     /// Mean distance of its cells over the GT polygon to the GT plane, m.
@@ -409,6 +415,7 @@ struct Fused {
     id: u64,
     confirmed: bool,
     observations: u32,
+    certain_observations: u32,
     class: PlaneClass,
     mean_depth_m: f64,
     view_span_m: f64,
@@ -425,6 +432,7 @@ impl Fused {
             id: p.id,
             confirmed: p.confirmed,
             observations: p.observations,
+            certain_observations: p.certain_observations,
             class: p.class(),
             mean_depth_m: p.mean_depth_m(),
             view_span_m: p.view_span_m,
@@ -455,6 +463,9 @@ impl Fused {
             map_id: self.id,
             confirmed: self.confirmed,
             observations: self.observations,
+            certain_observations: self.certain_observations,
+            view_span_m: self.view_span_m,
+            mean_depth_m: self.mean_depth_m,
             angle_deg: s.angle_deg,
             offset_m: s.offset_m,
             iou: s.iou,
