@@ -1,6 +1,11 @@
 //! Source-view selection: for a target frame, the frames whose camera centres lie a useful stereo
 //! baseline away (the paper's rule: relative translation in [0.05, 0.15] m, preferring 0.1 m), that
 //! see what the target sees, and that are close in the sequence.
+//!
+//! A camera that stops and looks around has no such frame within the paper's ±20 frames: the
+//! seed-3 synthetic room stands still from frame 205 to its end, 83 of its 300 frames. For those
+//! targets only, older frames that left the window are searched too ([`Keyframes`]: frames spread
+//! along the path, at least `keyframe_spacing_m` apart), under the same baseline and overlap rule.
 
 use crate::dataset::FrameMeta;
 use crate::geometry::{Intrinsics, Pose};
@@ -28,6 +33,14 @@ pub struct SelectConfig {
     pub min_overlap: f64,
     /// Depth at which the view overlap is tested, metres. By default 2.
     pub overlap_depth_m: f64,
+    /// Older frames kept as [`Keyframes`] once they leave the `max_frame_gap` window, searched
+    /// only for a target that has no source within it. 0 turns the fallback off (the paper's
+    /// rule alone). By default 16.
+    pub keyframes: usize,
+    /// A frame leaving the window becomes a keyframe only this far from every keyframe kept,
+    /// metres, so that a camera standing still does not fill the set with one spot. By default
+    /// 0.025 (half the smallest baseline).
+    pub keyframe_spacing_m: f64,
 }
 
 impl Default for SelectConfig {
@@ -40,6 +53,8 @@ impl Default for SelectConfig {
             max_sources: 3,
             min_overlap: 0.5,
             overlap_depth_m: 2.0,
+            keyframes: 16,
+            keyframe_spacing_m: 0.025,
         }
     }
 }
@@ -126,6 +141,91 @@ pub fn select_sources(
     chosen
 }
 
+/// Frames kept for source selection after they leave the frame window: each one offered (oldest
+/// first) is kept where its camera centre lies at least `keyframe_spacing_m` from every one kept,
+/// and the oldest go beyond `keyframes`. `T` is what the caller keeps of a frame (its index, or
+/// the frame itself).
+#[derive(Debug, Clone)]
+pub struct Keyframes<T> {
+    kept: std::collections::VecDeque<(DVec3, T)>,
+}
+
+impl<T> Default for Keyframes<T> {
+    fn default() -> Self {
+        Self {
+            kept: std::collections::VecDeque::new(),
+        }
+    }
+}
+
+impl<T> Keyframes<T> {
+    /// Offers a frame with camera centre `centre` that leaves the window.
+    pub fn offer(&mut self, config: &SelectConfig, centre: DVec3, frame: T) {
+        if config.keyframes == 0
+            || !centre.is_finite()
+            || self
+                .kept
+                .iter()
+                .any(|(c, _)| (*c - centre).length() < config.keyframe_spacing_m)
+        {
+            return;
+        }
+        self.kept.push_back((centre, frame));
+        while self.kept.len() > config.keyframes {
+            self.kept.pop_front();
+        }
+    }
+
+    /// The kept frames, oldest first.
+    pub fn iter(&self) -> impl Iterator<Item = &T> {
+        self.kept.iter().map(|(_, f)| f)
+    }
+
+    /// Number kept.
+    pub fn len(&self) -> usize {
+        self.kept.len()
+    }
+
+    /// True when none is kept.
+    pub fn is_empty(&self) -> bool {
+        self.kept.is_empty()
+    }
+}
+
+/// [`select_sources`], and where that finds none, the same rule among the `keyframes` (indices of
+/// `candidates`, any distance in frames from the target).
+pub fn select_sources_or_keyframes(
+    config: &SelectConfig,
+    k: &Intrinsics,
+    candidates: &[FrameMeta],
+    target_pos: usize,
+    keyframes: &[usize],
+) -> Vec<usize> {
+    let in_window = select_sources(config, k, candidates, target_pos);
+    let Some(target) = candidates.get(target_pos) else {
+        return in_window;
+    };
+    if !in_window.is_empty() || keyframes.is_empty() {
+        return in_window;
+    }
+    let valid: Vec<usize> = keyframes
+        .iter()
+        .copied()
+        .filter(|&i| i < candidates.len() && i != target_pos)
+        .collect();
+    let mut metas: Vec<FrameMeta> = valid.iter().map(|&i| candidates[i]).collect();
+    let pos = metas.len();
+    metas.push(*target);
+    let any_gap = SelectConfig {
+        max_frame_gap: metas.len(),
+        ..*config
+    };
+    select_sources(&any_gap, k, &metas, pos)
+        .into_iter()
+        .map(|j| valid[j])
+        .collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -181,22 +281,110 @@ mod tests {
         metas[0].world_from_cam.rotation = glam::DMat3::from_rotation_y(std::f64::consts::PI);
         assert!(select_sources(&SelectConfig::default(), &k(), &metas, 15).is_empty());
     }
+
+    #[test]
+    fn keyframes_are_spread_along_the_path_and_bounded() {
+        let config = SelectConfig {
+            keyframes: 2,
+            ..SelectConfig::default()
+        };
+        let mut kept = Keyframes::default();
+        for (i, x) in [0.0, 0.01, 0.03, f64::NAN, 0.06].into_iter().enumerate() {
+            kept.offer(&config, DVec3::new(x, 0.0, 0.0), i);
+        }
+        // 0.01 lies within 0.025 m of 0; the NaN centre is refused; 0 went beyond 2.
+        assert_eq!(kept.iter().copied().collect::<Vec<_>>(), vec![2, 4]);
+        let off = SelectConfig {
+            keyframes: 0,
+            ..SelectConfig::default()
+        };
+        let mut none = Keyframes::default();
+        none.offer(&off, DVec3::ZERO, 0);
+        assert!(none.is_empty());
+    }
+
+    #[test]
+    fn keyframes_give_sources_only_where_the_window_has_none() {
+        // The camera moves 1 cm per frame for 10 frames, then stands still at x = 0.2.
+        let metas: Vec<FrameMeta> = (0..60)
+            .map(|i| meta(i, if i < 10 { 0.01 * i as f64 } else { 0.2 }))
+            .collect();
+        let config = SelectConfig::default();
+        // Frames 2, 6 and 9 as keyframes: baselines 0.18, 0.14 and 0.11 m from frame 50.
+        let keyframes = [2, 6, 9];
+        assert!(select_sources(&config, &k(), &metas, 50).is_empty());
+        assert_eq!(
+            select_sources_or_keyframes(&config, &k(), &metas, 50, &keyframes),
+            vec![9, 6]
+        );
+        // Frame 20 has frame 9 (and 1-8) within its window: the keyframes are not searched.
+        let in_window = select_sources(&config, &k(), &metas, 20);
+        assert!(!in_window.is_empty());
+        assert_eq!(
+            select_sources_or_keyframes(&config, &k(), &metas, 20, &keyframes),
+            in_window
+        );
+    }
+
+    #[test]
+    fn a_stream_that_stops_takes_its_sources_from_the_keyframes() {
+        let frame = |id: u64, x: f64| {
+            std::sync::Arc::new(
+                crate::frame::PosedFrame::new(
+                    id,
+                    id as i64,
+                    image::RgbImage::new(64, 48),
+                    None,
+                    Intrinsics::new(50.0, 50.0, 31.5, 23.5, 64, 48).unwrap(),
+                    Pose {
+                        rotation: glam::DMat3::IDENTITY,
+                        translation: DVec3::new(x, 0.0, 0.0),
+                    },
+                )
+                .unwrap(),
+            )
+        };
+        let last_sources = |config: SelectConfig| {
+            let mut buffer = KeyframeBuffer::new(config);
+            let mut sources = Vec::new();
+            // 2 cm per frame for 10 frames, then 40 frames standing at x = 0.2.
+            for id in 0..50u64 {
+                let x = if id < 10 { 0.02 * id as f64 } else { 0.2 };
+                sources = buffer.select_and_push(frame(id, x));
+            }
+            sources.iter().map(|f| f.id).collect::<Vec<_>>()
+        };
+        let mut ids = last_sources(SelectConfig::default());
+        // The frames that left the window were kept 2.5 cm apart or more: 0, 2, 4, 6, 8 and 10
+        // (x = 0 to 0.2 in steps of 0.04). Of these, 4 and 6 lie 0.12 and 0.08 m back.
+        ids.sort_unstable();
+        assert_eq!(ids, vec![4, 6]);
+        let paper_rule = SelectConfig {
+            keyframes: 0,
+            ..SelectConfig::default()
+        };
+        assert!(last_sources(paper_rule).is_empty());
+    }
 }
 
 /// The streaming form of source selection: a bounded buffer of recent frames from which each new
-/// target picks its sources (past frames only).
+/// target picks its sources (past frames only), and the [`Keyframes`] kept of the frames that left
+/// it, for a target with no source among the recent ones.
 #[derive(Debug)]
 pub struct KeyframeBuffer {
     config: SelectConfig,
     frames: std::collections::VecDeque<std::sync::Arc<crate::frame::PosedFrame>>,
+    keyframes: Keyframes<std::sync::Arc<crate::frame::PosedFrame>>,
 }
 
 impl KeyframeBuffer {
-    /// A buffer holding the last `config.max_frame_gap` frames.
+    /// A buffer holding the last `config.max_frame_gap` frames and up to `config.keyframes` older
+    /// ones.
     pub fn new(config: SelectConfig) -> Self {
         Self {
             config,
             frames: std::collections::VecDeque::with_capacity(config.max_frame_gap + 1),
+            keyframes: Keyframes::default(),
         }
     }
 
@@ -206,32 +394,42 @@ impl KeyframeBuffer {
         &mut self,
         target: std::sync::Arc<crate::frame::PosedFrame>,
     ) -> Vec<std::sync::Arc<crate::frame::PosedFrame>> {
-        let mut metas: Vec<FrameMeta> = self
-            .frames
-            .iter()
-            .map(|f| FrameMeta {
-                id: f.id,
-                timestamp_ns: f.timestamp_ns,
-                world_from_cam: f.world_from_cam,
-                has_depth: f.depth.is_some(),
-            })
-            .collect();
-        metas.push(FrameMeta {
-            id: target.id,
-            timestamp_ns: target.timestamp_ns,
-            world_from_cam: target.world_from_cam,
-            has_depth: target.depth.is_some(),
-        });
+        let meta = |f: &crate::frame::PosedFrame| FrameMeta {
+            id: f.id,
+            timestamp_ns: f.timestamp_ns,
+            world_from_cam: f.world_from_cam,
+            has_depth: f.depth.is_some(),
+        };
+        // Keyframes first, then the window, then the target: positions in one list.
+        let older: Vec<&std::sync::Arc<crate::frame::PosedFrame>> =
+            self.keyframes.iter().chain(self.frames.iter()).collect();
+        let mut metas: Vec<FrameMeta> = older.iter().map(|f| meta(f)).collect();
+        metas.push(meta(&target));
+        let n_key = self.keyframes.len();
+        let window = SelectConfig {
+            max_frame_gap: self.frames.len(),
+            ..self.config
+        };
+        let keyframe_pos: Vec<usize> = (0..n_key).collect();
+        let chosen = select_sources_or_keyframes(
+            &window,
+            &target.intrinsics,
+            &metas,
+            metas.len() - 1,
+            &keyframe_pos,
+        );
         let same_size = |f: &crate::frame::PosedFrame| f.size() == target.size();
-        let chosen = select_sources(&self.config, &target.intrinsics, &metas, metas.len() - 1);
         let sources = chosen
             .into_iter()
-            .filter_map(|i| self.frames.get(i).cloned())
+            .filter_map(|i| older.get(i).map(|f| std::sync::Arc::clone(f)))
             .filter(|f| same_size(f))
             .collect();
         self.frames.push_back(target);
         while self.frames.len() > self.config.max_frame_gap {
-            self.frames.pop_front();
+            if let Some(left) = self.frames.pop_front() {
+                let centre = left.world_from_cam.translation;
+                self.keyframes.offer(&self.config, centre, left);
+            }
         }
         sources
     }

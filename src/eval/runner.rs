@@ -5,7 +5,7 @@ use super::{DepthAccumulator, DepthMetrics, depth_metrics};
 use crate::dataset::{DatasetError, FrameSource};
 use crate::frame::PosedFrame;
 use crate::mvs::{Matcher, MvsConfig, MvsError, MvsTimings, SweepMatcher};
-use crate::select::{SelectConfig, select_sources};
+use crate::select::{Keyframes, SelectConfig, select_sources_or_keyframes};
 use serde::Serialize;
 use std::collections::HashMap;
 use std::path::PathBuf;
@@ -185,8 +185,17 @@ pub fn evaluate(
     let k = source.intrinsics();
     let mut targets: Vec<(usize, Vec<usize>)> = Vec::new();
     let mut no_source = 0;
+    // The frames that left the window behind each target, as the stream keeps them.
+    let mut keyframes: Keyframes<usize> = Keyframes::default();
+    let mut offered = 0;
     for i in 0..metas.len() {
-        let s = select_sources(&options.select, &k, &metas, i);
+        while offered + options.select.max_frame_gap < i {
+            let centre = metas[offered].world_from_cam.translation;
+            keyframes.offer(&options.select, centre, offered);
+            offered += 1;
+        }
+        let kept: Vec<usize> = keyframes.iter().copied().collect();
+        let s = select_sources_or_keyframes(&options.select, &k, &metas, i, &kept);
         if s.is_empty() || !metas[i].has_depth {
             no_source += usize::from(s.is_empty());
             continue;
