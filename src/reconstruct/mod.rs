@@ -806,11 +806,21 @@ fn reconstruct_with_up(
     if let (Some(up), Some(cam_h), Some(stream_h)) =
         (up_cam, camera_height, stream_height.filter(|h| *h > 0.0))
     {
-        // A region that fits no plane of its own but whose pixels mostly lie on the stream's floor
-        // is floor: the pooled plane of a floor region holding a few table-leg or clutter pixels
-        // is pulled off level, and then no wall beside it had a floor to stand on.
+        // A region that fits no plane of its own, or only a slanted one, but whose pixels mostly
+        // lie on the stream's floor is floor: the pooled plane of a floor region holding a few
+        // table-leg or clutter pixels is pulled off level, and then no wall beside it had a floor
+        // to stand on. The slanted case: a tiled floor under a table in the seed-3 room (frame
+        // 210) pooled to a plane 41.5° off level with a residual of 0.051, just planar. With it,
+        // full sequences AP 0.623 → 0.626, AP@0.2 m 0.527 → 0.533, stitched AbsRel 0.0558 →
+        // 0.0539 (seed 3 0.0875 → 0.0811); HoloLens sample 0.0837 → 0.0832.
         let stream_floor_q = -up / stream_h;
-        for k in kept.iter_mut().filter(|k| !k.planar) {
+        let slanted = |q: DVec3| {
+            q.try_normalize().is_some_and(|n| {
+                let tilt = n.dot(up).abs().min(1.0).asin();
+                tilt >= contact::UPRIGHT_DEG.to_radians() && tilt < (90.0 - LEVEL_DEG).to_radians()
+            })
+        };
+        for k in kept.iter_mut().filter(|k| !k.planar || slanted(k.q)) {
             let mut residuals = Residuals::default();
             let mut total = 0usize;
             for y in k.bbox[1]..k.bbox[3] {
@@ -2404,6 +2414,44 @@ mod tests {
                 .iter()
                 .all(|p| p.class != PlaneClass::Floor)
         );
+    }
+
+    #[test]
+    fn a_floor_region_pulled_to_a_slanted_plane_takes_the_floor_the_stream_has_seen() {
+        let (mut stream, config) = stream_that_has_seen_the_floor();
+        let frame = floor_line_frame();
+        let (gw, gh) = (64u32, 48u32);
+        // Rows 40–47 (the floor 1.8–2.8 m away): half the pixels on it, half on a
+        // fronto-parallel surface 2.2 m away, which the short band fits with a slanted plane.
+        let rows = 40..48u32;
+        let floor = Vec3::new(0.0, 1.0 / 1.5, 0.0);
+        let det = Detections {
+            frame_id: 3,
+            scale: 4,
+            labels: Raster::from_fn(gw, gh, |_, y| u32::from(!rows.contains(&y))),
+            instances: vec![instance_of(
+                Raster::from_fn(gw, gh, |_, y| rows.contains(&y)),
+                [0, rows.start * 4, 256, rows.end * 4],
+            )],
+        };
+        let mvs = floor_line_mvs(&frame, |x, y| {
+            if (x * 7 + y * 3).is_multiple_of(2) {
+                Vec3::new(0.0, 0.0, 1.0 / 2.2)
+            } else {
+                floor
+            }
+        });
+        let alone = reconstruct(&frame, &det, &mvs, &config);
+        assert_eq!(alone.planes.len(), 1);
+        let off_level = (-alone.planes[0].plane.p)
+            .angle_between(floor.as_dvec3())
+            .to_degrees();
+        assert!(off_level > 30.0, "{off_level}° off level");
+        let rec = stream.reconstruct(&frame, &det, &mvs);
+        assert_eq!(rec.planes.len(), 1);
+        assert_eq!(rec.planes[0].class, PlaneClass::Floor);
+        let q = -rec.planes[0].plane.p;
+        assert!((q - floor.as_dvec3()).length() < 1e-6, "{q:?}");
     }
 
     /// A wall 3 m ahead (grid columns 24–39, ±0.75 m) whose MVS planes are exact but turned 30° in
