@@ -34,6 +34,14 @@ const MIN_INLIER_FRACTION: f64 = 0.5;
 const MIN_SPREAD_M: f64 = 0.3;
 /// … and turned by at most this, degrees.
 const MAX_TURN_DEG: f64 = 10.0;
+/// A contact line alone gives a plane ([`upright_plane_on_floor_line`]) where its points spread
+/// this far along it (standard deviation; a straight run of about 0.7 m), metres. Shorter than
+/// the refit's [`MIN_SPREAD_M`]: the plane is mostly held to the wall directions, so the line
+/// gives its distance more than its azimuth. In the seed-3 room a blank wall met the floor along
+/// a clean 1 m diagonal (spread 0.29 m) and was dropped at 0.3. Measured on four 300-frame rooms
+/// (full sequences) at 0.15 / 0.2 / 0.3: mean plane AP 0.636 / 0.634 / 0.626, stitched AbsRel
+/// 0.0477 / 0.0483 / 0.0539, map recall 0.577 / 0.591 / 0.591 (at 0.15 seed 5 lost a box face).
+const LINE_MIN_SPREAD_M: f64 = 0.2;
 
 /// The camera-frame points where the region `mask` (on a grid with intrinsics `k_grid`, box
 /// `bbox` = `[x0, y0, x1, y1)`) meets neighbours of known plane: for each mask pixel with a
@@ -243,8 +251,8 @@ fn upright_plane(e1: DVec3, e2: DVec3, line: &FloorLine) -> Option<DVec3> {
 /// blank or far wall. The line is the one through a pair of points that most points lie on (the
 /// floor seen past an occluder lies behind it), refitted by total least squares to them; `None`
 /// where fewer than [`MIN_INLIER_FRACTION`] of the points lie on it (a region meeting the floor
-/// along two lines: see [`corner_on_floor_lines`]), or they spread less than [`MIN_SPREAD_M`]
-/// along it.
+/// along two lines: see [`corner_on_floor_lines`]), or they spread less than
+/// [`LINE_MIN_SPREAD_M`] along it.
 pub fn upright_plane_on_floor_line(up: DVec3, contacts: &[DVec3]) -> Option<DVec3> {
     if contacts.len() < MIN_POINTS {
         return None;
@@ -253,7 +261,7 @@ pub fn upright_plane_on_floor_line(up: DVec3, contacts: &[DVec3]) -> Option<DVec
     // Pairs half the list apart: contacts come in raster order, so these lie far apart.
     let line = dominant_line(&flat, &[2])?;
     if (line.inliers.len() as f64) < MIN_INLIER_FRACTION * flat.len() as f64
-        || line.spread <= MIN_SPREAD_M
+        || line.spread <= LINE_MIN_SPREAD_M
     {
         return None;
     }
@@ -519,7 +527,18 @@ mod tests {
         let mut pts: Vec<DVec3> = contacts_of(wall(45.0, 2.0)).into_iter().take(10).collect();
         pts.extend(contacts_of(wall(-45.0, 2.0)).into_iter().take(10));
         assert_eq!(upright_plane_on_floor_line(up, &pts), None);
-        // A contact 20 cm long (spread 0.06 m < 0.3 m): no line to trust.
+        // A contact 20 cm long (spread 0.08 m < 0.2 m): no line to trust; 50 cm (6 points,
+        // spread 0.17 m) neither; 90 cm (spread 0.29 m, too short for a refit) is one.
+        let run = |skip: usize, take: usize| -> Vec<DVec3> {
+            contacts_of(wall(10.0, 2.0))
+                .into_iter()
+                .skip(skip)
+                .take(take)
+                .collect()
+        };
+        assert_eq!(upright_plane_on_floor_line(up, &run(5, 6)), None);
+        let q = upright_plane_on_floor_line(up, &run(5, 10)).unwrap();
+        assert!((q - wall(10.0, 2.0)).length() < 1e-9, "{q:?}");
         let short: Vec<DVec3> = contacts_of(wall(10.0, 2.0))
             .into_iter()
             .skip(8)
