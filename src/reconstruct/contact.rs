@@ -41,6 +41,8 @@ const MAX_TURN_DEG: f64 = 10.0;
 /// a clean 1 m diagonal (spread 0.29 m) and was dropped at 0.3. Measured on four 300-frame rooms
 /// (full sequences) at 0.15 / 0.2 / 0.3: mean plane AP 0.636 / 0.634 / 0.626, stitched AbsRel
 /// 0.0477 / 0.0483 / 0.0539, map recall 0.577 / 0.591 / 0.591 (at 0.15 seed 5 lost a box face).
+/// Each line of a corner ([`corner_on_floor_lines`]) needs the same: from 0.3, full-sequence AP
+/// 0.634 → 0.635 (seed 5 0.737 → 0.741), map F-score 0.783 → 0.787.
 const LINE_MIN_SPREAD_M: f64 = 0.2;
 
 /// The camera-frame points where the region `mask` (on a grid with intrinsics `k_grid`, box
@@ -300,7 +302,7 @@ pub struct CornerWall {
 
 /// The two upright planes a region meets the floor along, where its `contacts` do not lie on one
 /// line: the dominant line, then the dominant line of the points off it; each line must spread
-/// over [`MIN_SPREAD_M`], together they must hold [`CORNER_MIN_FRACTION`] of the points, be at
+/// over [`LINE_MIN_SPREAD_M`], together they must hold [`CORNER_MIN_FRACTION`] of the points, be at
 /// least [`CORNER_MIN_ANGLE_DEG`] apart, and each line's points must lie on one side of where the
 /// lines cross (they meet there, rather than cross: a corner, not two unrelated edges).
 pub fn corner_on_floor_lines(up: DVec3, contacts: &[DVec3]) -> Option<FloorCorner> {
@@ -319,7 +321,7 @@ pub fn corner_on_floor_lines(up: DVec3, contacts: &[DVec3]) -> Option<FloorCorne
     let lines = [first, second];
     let held = lines.iter().map(|l| l.inliers.len()).sum::<usize>();
     if (held as f64) < CORNER_MIN_FRACTION * flat.len() as f64
-        || lines.iter().any(|l| l.spread <= MIN_SPREAD_M)
+        || lines.iter().any(|l| l.spread <= LINE_MIN_SPREAD_M)
     {
         return None;
     }
@@ -642,9 +644,13 @@ mod tests {
         assert!(corner_on_floor_lines(up, &shallow).is_none());
         // One line: no second wall.
         assert!(corner_on_floor_lines(up, &segment((-2.0, 4.0), (2.0, 4.0), 40)).is_none());
-        // A short second wall (spread under MIN_SPREAD_M): too little to place it.
+        // A short second wall (0.4 m, spread 0.12 m, under LINE_MIN_SPREAD_M): too little to
+        // place it; 0.8 m (spread 0.23 m) is enough.
         let mut short = segment((-2.0, 4.0), (0.5, 4.0), 30);
         short.extend(segment((0.5, 4.0), (0.5, 3.6), 20));
         assert!(corner_on_floor_lines(up, &short).is_none());
+        let mut longer = segment((-2.0, 4.0), (0.5, 4.0), 30);
+        longer.extend(segment((0.5, 4.0), (0.5, 3.2), 20));
+        assert!(corner_on_floor_lines(up, &longer).is_some());
     }
 }
