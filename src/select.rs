@@ -143,7 +143,7 @@ pub fn select_sources(
 
 /// Frames kept for source selection after they leave the frame window: each one offered (oldest
 /// first) is kept where its camera centre lies at least `keyframe_spacing_m` from every one kept,
-/// and the oldest go beyond `keyframes`. `T` is what the caller keeps of a frame (its index, or
+/// and the oldest are dropped beyond `keyframes`. `T` is what the caller keeps of a frame (its index, or
 /// the frame itself).
 #[derive(Debug, Clone)]
 pub struct Keyframes<T> {
@@ -305,7 +305,7 @@ mod tests {
 
     #[test]
     fn keyframes_give_sources_only_where_the_window_has_none() {
-        // The camera moves 1 cm per frame for 10 frames, then stands still at x = 0.2.
+        // The camera moves 1 cm per frame for 10 frames (x = 0 to 0.09), then stands at x = 0.2.
         let metas: Vec<FrameMeta> = (0..60)
             .map(|i| meta(i, if i < 10 { 0.01 * i as f64 } else { 0.2 }))
             .collect();
@@ -317,7 +317,7 @@ mod tests {
             select_sources_or_keyframes(&config, &k(), &metas, 50, &keyframes),
             vec![9, 6]
         );
-        // Frame 20 has frame 9 (and 1-8) within its window: the keyframes are not searched.
+        // Frame 20 has frames 5-9 within its window and baseline: the keyframes are not searched.
         let in_window = select_sources(&config, &k(), &metas, 20);
         assert!(!in_window.is_empty());
         assert_eq!(
