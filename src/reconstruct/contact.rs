@@ -538,17 +538,11 @@ mod tests {
                 .take(take)
                 .collect()
         };
+        let short: Vec<DVec3> = run(8, 3).into_iter().cycle().take(9).collect();
+        assert_eq!(upright_plane_on_floor_line(up, &short), None);
         assert_eq!(upright_plane_on_floor_line(up, &run(5, 6)), None);
         let q = upright_plane_on_floor_line(up, &run(5, 10)).unwrap();
         assert!((q - wall(10.0, 2.0)).length() < 1e-9, "{q:?}");
-        let short: Vec<DVec3> = contacts_of(wall(10.0, 2.0))
-            .into_iter()
-            .skip(8)
-            .take(3)
-            .cycle()
-            .take(9)
-            .collect();
-        assert_eq!(upright_plane_on_floor_line(up, &short), None);
         // Too few points.
         assert_eq!(
             upright_plane_on_floor_line(up, &contacts_of(wall(0.0, 2.0))[..4]),
@@ -646,11 +640,12 @@ mod tests {
         assert!(corner_on_floor_lines(up, &segment((-2.0, 4.0), (2.0, 4.0), 40)).is_none());
         // A short second wall (0.4 m, spread 0.12 m, under LINE_MIN_SPREAD_M): too little to
         // place it; 0.8 m (spread 0.23 m) is enough.
-        let mut short = segment((-2.0, 4.0), (0.5, 4.0), 30);
-        short.extend(segment((0.5, 4.0), (0.5, 3.6), 20));
-        assert!(corner_on_floor_lines(up, &short).is_none());
-        let mut longer = segment((-2.0, 4.0), (0.5, 4.0), 30);
-        longer.extend(segment((0.5, 4.0), (0.5, 3.2), 20));
-        assert!(corner_on_floor_lines(up, &longer).is_some());
+        let with_second_wall_to = |z: f64| {
+            let mut points = segment((-2.0, 4.0), (0.5, 4.0), 30);
+            points.extend(segment((0.5, 4.0), (0.5, z), 20));
+            points
+        };
+        assert!(corner_on_floor_lines(up, &with_second_wall_to(3.6)).is_none());
+        assert!(corner_on_floor_lines(up, &with_second_wall_to(3.2)).is_some());
     }
 }

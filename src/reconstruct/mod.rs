@@ -815,22 +815,17 @@ fn reconstruct_with_up(
         // 0.0539 (seed 3 0.0875 → 0.0811); HoloLens sample 0.0837 → 0.0832.
         let stream_floor_q = -up / stream_h;
         let slanted = |q: DVec3| {
-            q.try_normalize().is_some_and(|n| {
-                let tilt = n.dot(up).abs().min(1.0).asin();
-                tilt >= contact::UPRIGHT_DEG.to_radians() && tilt < (90.0 - LEVEL_DEG).to_radians()
+            tilt(q, up).is_some_and(|t| {
+                t >= contact::UPRIGHT_DEG.to_radians() && t < (90.0 - LEVEL_DEG).to_radians()
             })
         };
         for k in kept.iter_mut().filter(|k| !k.planar || slanted(k.q)) {
             let mut residuals = Residuals::default();
             let mut total = 0usize;
-            for y in k.bbox[1]..k.bbox[3] {
-                for x in k.bbox[0]..k.bbox[2] {
-                    if *k.mask.get(x, y) {
-                        total += 1;
-                        if let Some(r) = residual_at(stream_floor_q, x, y) {
-                            residuals.push(r, reliable_at(x, y));
-                        }
-                    }
+            for (x, y) in k.pixels() {
+                total += 1;
+                if let Some(r) = residual_at(stream_floor_q, x, y) {
+                    residuals.push(r, reliable_at(x, y));
                 }
             }
             // Nearly every pixel's ray must meet the floor ahead (not a wall reaching above the
@@ -898,8 +893,7 @@ fn reconstruct_with_up(
             };
         let mut corner_pieces: Vec<Kept> = Vec::new();
         for k in &mut kept {
-            // Clamped: a plane snapped level has |n·up| a rounding error above 1.
-            let Some(tilt) = k.q.try_normalize().map(|n| n.dot(up).abs().min(1.0).asin()) else {
+            let Some(tilt) = tilt(k.q, up) else {
                 continue;
             };
             // Not level: a non-planar region is treated as a slanted one (its MVS depth failed).
@@ -980,15 +974,8 @@ fn reconstruct_with_up(
         kept.extend(corner_pieces);
         // An upright plane rises from the floor: one whose pixels meet it mostly below the floor
         // (a strip of floor given an upright plane) is no surface.
-        let upright_sin = contact::UPRIGHT_DEG.to_radians().sin();
-        for k in kept.iter_mut().filter(|k| k.planar) {
-            if !k
-                .q
-                .try_normalize()
-                .is_some_and(|n| n.dot(up).abs() < upright_sin)
-            {
-                continue;
-            }
+        let upright = |q: DVec3| tilt(q, up).is_some_and(|t| t < contact::UPRIGHT_DEG.to_radians());
+        for k in kept.iter_mut().filter(|k| k.planar && upright(k.q)) {
             let heights = k.points_on_plane(&ray).map(|p| up.dot(p) + stream_h);
             if median(heights.collect()).is_none_or(|h| h < UPRIGHT_MIN_HEIGHT_M) {
                 k.planar = false;
@@ -1175,6 +1162,13 @@ fn reconstruct_with_up(
         world_up,
         wall_axis: world_up.and_then(|u| manhattan.axis(u)),
     }
+}
+
+/// The angle of plane `q`'s normal out of the horizontal (0 for an upright plane, π/2 for a level
+/// one; `up` the world up in the same frame), `None` for a degenerate plane. Clamped: a plane
+/// snapped level has |n·up| a rounding error above 1.
+fn tilt(q: DVec3, up: DVec3) -> Option<f64> {
+    q.try_normalize().map(|n| n.dot(up).abs().min(1.0).asin())
 }
 
 /// The class of a small upright plane `k` that stands on the floor, by its extent: the height of
@@ -1971,98 +1965,27 @@ mod tests {
     /// A blank wall 3 m ahead whose MVS inverse depths scatter ±15 % (too far from any plane for
     /// the planarity gate), standing on a matched floor: on its own it is rejected as non-planar;
     /// in a stream that has seen the floor it takes the upright plane of its floor line.
-    #[test]
-    fn a_non_planar_region_standing_on_the_floor_takes_the_plane_of_its_floor_line() {
-        let (mut stream, config) = stream_that_has_seen_the_floor();
-        let frame = floor_line_frame();
+    /// The two regions of the floor-line tests: a wall over grid rows 0–38, the floor below.
+    /// Grid rows from 39 on are floor: the boundary ray at row 38.5 is 15 grid pixels below the
+    /// centre row 23.5 (grid focal length 30), so it meets the floor 1.5·30/15 = 3 m away.
+    const FLOOR_LINE_WALL_ROWS: std::ops::Range<u32> = 0..39;
+
+    fn floor_line_wall_and_floor() -> Detections {
         let (gw, gh) = (64u32, 48u32);
-        // Grid rows from 39 on are floor: the boundary ray at row 38.5 is 15 grid pixels below
-        // the centre row 23.5 (grid focal length 30), so it meets the floor 1.5·30/15 = 3 m away.
-        let wall_rows = 0..39u32;
-        let wall = Vec3::new(0.0, 0.0, 1.0 / 3.0);
-        let floor = Vec3::new(0.0, 1.0 / 1.5, 0.0);
         let instance = |rows: std::ops::Range<u32>| {
             let bbox = [0, rows.start * 4, 256, rows.end * 4];
             instance_of(Raster::from_fn(gw, gh, |_, y| rows.contains(&y)), bbox)
         };
-        let det = Detections {
+        Detections {
             frame_id: 3,
             scale: 4,
-            labels: Raster::from_fn(gw, gh, |_, y| u32::from(!wall_rows.contains(&y))),
-            instances: vec![instance(wall_rows.clone()), instance(39..48)],
-        };
-        let mvs = floor_line_mvs(&frame, |x, y| {
-            if wall_rows.contains(&y) {
-                wall * if (x * 7 + y * 3) % 4 < 2 { 1.15 } else { 0.85 }
-            } else {
-                floor
-            }
-        });
-        let alone = reconstruct(&frame, &det, &mvs, &config);
-        assert_eq!(alone.planes.len(), 1, "only the floor");
-        assert_eq!(alone.rejected_nonplanar, 1);
-        let rec = stream.reconstruct(&frame, &det, &mvs);
-        assert_eq!(rec.rejected_nonplanar, 0);
-        let upright: Vec<&ReconstructedPlane> = rec
-            .planes
-            .iter()
-            .filter(|p| p.class == PlaneClass::Wall)
-            .collect();
-        assert_eq!(
-            upright.len(),
-            1,
-            "{:?}",
-            rec.planes.iter().map(|p| p.class).collect::<Vec<_>>()
-        );
-        let q = -upright[0].plane.p;
-        let angle = q.angle_between(wall.as_dvec3()).to_degrees();
-        assert!(angle < 0.5, "normal off by {angle}°");
-        assert!(
-            (1.0 / q.length() - 3.0).abs() < 0.05,
-            "{} m",
-            1.0 / q.length()
-        );
+            labels: Raster::from_fn(gw, gh, |_, y| u32::from(!FLOOR_LINE_WALL_ROWS.contains(&y))),
+            instances: vec![instance(FLOOR_LINE_WALL_ROWS), instance(39..48)],
+        }
     }
 
-    #[test]
-    fn a_blank_region_standing_on_the_floor_takes_its_floor_line_whatever_its_outline_matched() {
-        // The wall of the test above, now blank: its only reliable pixels are two columns (3 %)
-        // where it meets a pole 1 m before the camera, and they carry the pole's depth.
-        let (mut stream, _) = stream_that_has_seen_the_floor();
-        let frame = floor_line_frame();
-        let (gw, gh) = (64u32, 48u32);
-        let wall_rows = 0..39u32;
-        let outline = 31..33u32;
-        let wall = Vec3::new(0.0, 0.0, 1.0 / 3.0);
-        let pole = Vec3::new(0.0, 0.0, 1.0);
-        let floor = Vec3::new(0.0, 1.0 / 1.5, 0.0);
-        let instance = |rows: std::ops::Range<u32>| {
-            let bbox = [0, rows.start * 4, 256, rows.end * 4];
-            instance_of(Raster::from_fn(gw, gh, |_, y| rows.contains(&y)), bbox)
-        };
-        let det = Detections {
-            frame_id: 3,
-            scale: 4,
-            labels: Raster::from_fn(gw, gh, |_, y| u32::from(!wall_rows.contains(&y))),
-            instances: vec![instance(wall_rows.clone()), instance(39..48)],
-        };
-        let mut mvs = floor_line_mvs(&frame, |x, y| {
-            if !wall_rows.contains(&y) {
-                floor
-            } else if outline.contains(&x) {
-                pole
-            } else {
-                wall * if (x * 7 + y * 3) % 4 < 2 { 1.15 } else { 0.85 }
-            }
-        });
-        mvs.matchability_work = Raster::from_fn(gw, gh, |x, y| {
-            if wall_rows.contains(&y) && !outline.contains(&x) {
-                0.0
-            } else {
-                0.4
-            }
-        });
-        let rec = stream.reconstruct(&frame, &det, &mvs);
+    /// `rec` has exactly one wall, and it is the plane `wall` (within 0.5° and 5 cm).
+    fn assert_the_one_wall_is(rec: &Reconstruction, wall: Vec3) {
         let walls: Vec<&ReconstructedPlane> = rec
             .planes
             .iter()
@@ -2077,11 +2000,63 @@ mod tests {
         let q = -walls[0].plane.p;
         let angle = q.angle_between(wall.as_dvec3()).to_degrees();
         assert!(angle < 0.5, "normal off by {angle}°");
-        assert!(
-            (1.0 / q.length() - 3.0).abs() < 0.05,
-            "{} m",
-            1.0 / q.length()
-        );
+        let dist = 1.0 / q.length();
+        let want = 1.0 / f64::from(wall.length());
+        assert!((dist - want).abs() < 0.05, "{dist} m");
+    }
+
+    #[test]
+    fn a_non_planar_region_standing_on_the_floor_takes_the_plane_of_its_floor_line() {
+        let (mut stream, config) = stream_that_has_seen_the_floor();
+        let frame = floor_line_frame();
+        let wall = Vec3::new(0.0, 0.0, 1.0 / 3.0);
+        let floor = Vec3::new(0.0, 1.0 / 1.5, 0.0);
+        let det = floor_line_wall_and_floor();
+        let mvs = floor_line_mvs(&frame, |x, y| {
+            if FLOOR_LINE_WALL_ROWS.contains(&y) {
+                wall * if (x * 7 + y * 3) % 4 < 2 { 1.15 } else { 0.85 }
+            } else {
+                floor
+            }
+        });
+        let alone = reconstruct(&frame, &det, &mvs, &config);
+        assert_eq!(alone.planes.len(), 1, "only the floor");
+        assert_eq!(alone.rejected_nonplanar, 1);
+        let rec = stream.reconstruct(&frame, &det, &mvs);
+        assert_eq!(rec.rejected_nonplanar, 0);
+        assert_the_one_wall_is(&rec, wall);
+    }
+
+    #[test]
+    fn a_blank_region_standing_on_the_floor_takes_its_floor_line_whatever_its_outline_matched() {
+        // The wall of the test above, now blank: its only reliable pixels are two columns (3 %)
+        // where it meets a pole 1 m before the camera, and they carry the pole's depth.
+        let (mut stream, _) = stream_that_has_seen_the_floor();
+        let frame = floor_line_frame();
+        let outline = 31..33u32;
+        let wall = Vec3::new(0.0, 0.0, 1.0 / 3.0);
+        let pole = Vec3::new(0.0, 0.0, 1.0);
+        let floor = Vec3::new(0.0, 1.0 / 1.5, 0.0);
+        let det = floor_line_wall_and_floor();
+        let on_wall = |y: u32| FLOOR_LINE_WALL_ROWS.contains(&y);
+        let mut mvs = floor_line_mvs(&frame, |x, y| {
+            if !on_wall(y) {
+                floor
+            } else if outline.contains(&x) {
+                pole
+            } else {
+                wall * if (x * 7 + y * 3) % 4 < 2 { 1.15 } else { 0.85 }
+            }
+        });
+        mvs.matchability_work = Raster::from_fn(64, 48, |x, y| {
+            if on_wall(y) && !outline.contains(&x) {
+                0.0
+            } else {
+                0.4
+            }
+        });
+        let rec = stream.reconstruct(&frame, &det, &mvs);
+        assert_the_one_wall_is(&rec, wall);
     }
 
     /// Upright faces 3 m before the camera of [`floor_line_frame`] (1.5 m above the floor; grid
