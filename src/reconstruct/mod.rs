@@ -148,6 +148,13 @@ const TURNED_MAX_DEG: f64 = 45.0;
 /// 0.67 m² upright plane in the map (21 of its 22 observations' points 3–7 cm below the floor on
 /// average, one 9 cm above; map precision 0.600 → 0.750 there).
 const UPRIGHT_MIN_HEIGHT_M: f64 = 0.05;
+/// A small bright upright plane is a window only where its mean colour is pale (HSV saturation
+/// below this), as white light and a bright sky are; a bright part of a poster is a picture. The
+/// synthetic rooms' GT windows have mean-colour saturations of 0.002–0.10 and their pictures
+/// 0.125–0.42 (every 15th frame); the detected bright poster parts that were called windows are
+/// more saturated (seed-5 semantic mAP the same at 0.15, 0.2 and 0.3), and a bright blue sky is
+/// about 0.3.
+const WINDOW_MAX_SATURATION: f64 = 0.3;
 /// A non-planar region is taken for the stream's floor where at least this share of its pixels'
 /// rays meet that floor ahead of the camera and their median residual to it is within the
 /// planarity gate.
@@ -1106,7 +1113,7 @@ fn reconstruct_with_up(
                 );
                 Some(if area_frac > 0.06 {
                     PlaneClass::Wall
-                } else if bright > 3.0 * 200.0 {
+                } else if bright > 3.0 * 200.0 && saturation(k.colour) < WINDOW_MAX_SATURATION {
                     PlaneClass::Window
                 } else if bright < 3.0 * 45.0 {
                     PlaneClass::Monitor
@@ -1167,6 +1174,16 @@ fn reconstruct_with_up(
 /// The angle of plane `q`'s normal out of the horizontal (0 for an upright plane, π/2 for a level
 /// one; `up` the world up in the same frame), `None` for a degenerate plane. Clamped: a plane
 /// snapped level has |n·up| a rounding error above 1.
+/// The saturation (HSV: (max − min) / max, 0 for black) of an RGB colour.
+fn saturation(rgb: DVec3) -> f64 {
+    let max = rgb.max_element();
+    if max > 0.0 {
+        (max - rgb.min_element()) / max
+    } else {
+        0.0
+    }
+}
+
 fn tilt(q: DVec3, up: DVec3) -> Option<f64> {
     q.try_normalize().map(|n| n.dot(up).abs().min(1.0).asin())
 }
@@ -2096,20 +2113,20 @@ mod tests {
         assert_eq!(class(&face(38..39, 30..33)), None);
     }
 
-    /// A box face 3 m away (grid rows 34–38, columns 27–36: 0.45 m high, 0.9 m wide) standing on
-    /// the floor before a wall 4 m away: in a stream that knows the floor it is a box, where a
-    /// lone frame (no stream floor, so no floor contact) can only call it a picture.
-    #[test]
-    fn a_small_face_standing_on_the_floor_is_a_box_not_a_picture() {
-        let (mut stream, config) = stream_that_has_seen_the_floor();
-        // Mid-grey: neither bright (a window) nor dark (a screen).
+    /// A face 3 m away (grid rows 34–38, columns 27–36: 0.45 m high, 0.9 m wide) standing on the
+    /// floor before a wall 4 m away, mid-grey (neither bright, a window, nor dark, a screen)
+    /// where `face_colour` is `None`: its frame, detections (wall, floor, face) and MVS output.
+    fn face_before_a_wall(face_colour: Option<[u8; 3]>) -> (PosedFrame, Detections, MvsOutput) {
         let mut frame = floor_line_frame();
-        frame.rgb = image::RgbImage::from_pixel(256, 192, image::Rgb([128; 3]));
         let (gw, gh) = (64u32, 48u32);
-        let is_box = |x: u32, y: u32| (34..39).contains(&y) && (27..37).contains(&x);
+        let is_face = |x: u32, y: u32| (34..39).contains(&y) && (27..37).contains(&x);
+        frame.rgb = image::RgbImage::from_fn(256, 192, |x, y| match face_colour {
+            Some(c) if is_face(x / 4, y / 4) => image::Rgb(c),
+            _ => image::Rgb([128; 3]),
+        });
         // The wall meets the floor at row 23.5 + 1.5 · 30 / 4 = 34.75.
         let region = |x: u32, y: u32| {
-            if is_box(x, y) {
+            if is_face(x, y) {
                 2
             } else if y < 35 {
                 0
@@ -2132,16 +2149,43 @@ mod tests {
             1 => Vec3::new(0.0, 1.0 / 1.5, 0.0),
             _ => Vec3::new(0.0, 0.0, 1.0 / 3.0),
         });
-        let class_near_3m = |rec: &Reconstruction| {
-            rec.planes
-                .iter()
-                .find(|p| *p.mask.get(30, 36))
-                .map(|p| p.class)
-        };
+        (frame, det, mvs)
+    }
+
+    /// The class of the plane over the face of [`face_before_a_wall`].
+    fn class_of_the_face(rec: &Reconstruction) -> Option<PlaneClass> {
+        rec.planes
+            .iter()
+            .find(|p| *p.mask.get(30, 36))
+            .map(|p| p.class)
+    }
+
+    /// In a stream that knows the floor, the face stands on it and is a box, where a lone frame
+    /// (no stream floor, so no floor contact) can only call it a picture.
+    #[test]
+    fn a_small_face_standing_on_the_floor_is_a_box_not_a_picture() {
+        let (mut stream, config) = stream_that_has_seen_the_floor();
+        let (frame, det, mvs) = face_before_a_wall(None);
         let alone = reconstruct(&frame, &det, &mvs, &config);
-        assert_eq!(class_near_3m(&alone), Some(PlaneClass::Picture));
+        assert_eq!(class_of_the_face(&alone), Some(PlaneClass::Picture));
         let rec = stream.reconstruct(&frame, &det, &mvs);
-        assert_eq!(class_near_3m(&rec), Some(PlaneClass::Box));
+        assert_eq!(class_of_the_face(&rec), Some(PlaneClass::Box));
+    }
+
+    /// In a lone frame the face hangs on the wall: bright and pale it is a window, bright and
+    /// coloured (a poster's cyan part) a picture, dark a screen.
+    #[test]
+    fn a_small_bright_upright_plane_is_a_window_only_where_pale() {
+        let (_, config) = stream_that_has_seen_the_floor();
+        for (colour, class) in [
+            ([235, 245, 255], PlaneClass::Window),
+            ([120, 240, 245], PlaneClass::Picture),
+            ([20, 20, 25], PlaneClass::Monitor),
+        ] {
+            let (frame, det, mvs) = face_before_a_wall(Some(colour));
+            let rec = reconstruct(&frame, &det, &mvs, &config);
+            assert_eq!(class_of_the_face(&rec), Some(class), "{colour:?}");
+        }
     }
 
     /// Two blank walls of one colour meeting in a corner, one region: a back wall z = 4 and a side
