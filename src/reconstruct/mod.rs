@@ -61,7 +61,12 @@ pub struct ReconstructConfig {
     /// Two regions merge when the median relative inverse-depth residual of each region's pixels to
     /// their union's pooled plane is below this. By default 0.05.
     pub merge_depth: f32,
-    /// Largest mean-colour difference (0–255 per channel, L2) for a merge. By default 60.
+    /// Largest mean-colour difference (0–255 per channel, L2) for a merge. By default 50: wall-hung
+    /// objects lie within millimetres of their wall, so colour is what keeps them apart. On
+    /// 100-frame subsets of four 300-frame rooms (seeds 5 / 1 / 3 / 7), mean plane AP at 40 / 45 /
+    /// 50 / 55 / 60: 0.644 / 0.648 / 0.651 / 0.649 / 0.644, AP@0.2 m 0.547 / 0.551 / 0.555 / 0.556 /
+    /// 0.555 (seed 1 gains 0.035 at 50, seed 3 loses 0.012); full sequences at 50 against 60: AP
+    /// 0.642 against 0.635, stitched AbsRel 0.0477 against 0.0481, map precision / recall equal.
     pub merge_colour: f32,
     /// Smallest kept plane, fraction of the detector grid. By default 0.004.
     pub min_area: f32,
@@ -187,7 +192,7 @@ impl Default for ReconstructConfig {
             planarity_gate: 0.06,
             merge_angle_deg: 45.0,
             merge_depth: 0.05,
-            merge_colour: 60.0,
+            merge_colour: 50.0,
             min_area: 0.004,
             mask_nms: 0.3,
             gravity_snap_deg: 20.0,
@@ -2113,10 +2118,14 @@ mod tests {
         assert_eq!(class(&face(38..39, 30..33)), None);
     }
 
-    /// A face 3 m away (grid rows 34–38, columns 27–36: 0.45 m high, 0.9 m wide) standing on the
-    /// floor before a wall 4 m away, mid-grey (neither bright, a window, nor dark, a screen)
-    /// where `face_colour` is `None`: its frame, detections (wall, floor, face) and MVS output.
-    fn face_before_a_wall(face_colour: Option<[u8; 3]>) -> (PosedFrame, Detections, MvsOutput) {
+    /// A fronto-parallel face `face_depth` m away (grid rows 34–38, columns 27–36: at 3 m 0.45 m
+    /// high, 0.9 m wide, standing on the floor) before a wall 4 m away, mid-grey (neither bright,
+    /// a window, nor dark, a screen) where `face_colour` is `None`: its frame, detections (wall,
+    /// floor, face) and MVS output.
+    fn face_before_a_wall(
+        face_colour: Option<[u8; 3]>,
+        face_depth: f32,
+    ) -> (PosedFrame, Detections, MvsOutput) {
         let mut frame = floor_line_frame();
         let (gw, gh) = (64u32, 48u32);
         let is_face = |x: u32, y: u32| (34..39).contains(&y) && (27..37).contains(&x);
@@ -2147,7 +2156,7 @@ mod tests {
         let mvs = floor_line_mvs(&frame, |x, y| match region(x, y) {
             0 => Vec3::new(0.0, 0.0, 0.25),
             1 => Vec3::new(0.0, 1.0 / 1.5, 0.0),
-            _ => Vec3::new(0.0, 0.0, 1.0 / 3.0),
+            _ => Vec3::new(0.0, 0.0, 1.0 / face_depth),
         });
         (frame, det, mvs)
     }
@@ -2165,11 +2174,31 @@ mod tests {
     #[test]
     fn a_small_face_standing_on_the_floor_is_a_box_not_a_picture() {
         let (mut stream, config) = stream_that_has_seen_the_floor();
-        let (frame, det, mvs) = face_before_a_wall(None);
+        let (frame, det, mvs) = face_before_a_wall(None, 3.0);
         let alone = reconstruct(&frame, &det, &mvs, &config);
         assert_eq!(class_of_the_face(&alone), Some(PlaneClass::Picture));
         let rec = stream.reconstruct(&frame, &det, &mvs);
         assert_eq!(class_of_the_face(&rec), Some(PlaneClass::Box));
+    }
+
+    /// A poster on the wall (the face at the wall's 4 m) 51 colour levels from the wall's grey
+    /// stays its own plane, a picture; at a colour gate of 60 it merges into the wall.
+    #[test]
+    fn a_poster_on_a_wall_stays_apart_by_its_colour() {
+        let (_, config) = stream_that_has_seen_the_floor();
+        let (frame, det, mvs) = face_before_a_wall(Some([168, 158, 118]), 4.0);
+        let rec = reconstruct(&frame, &det, &mvs, &config);
+        assert_eq!(class_of_the_face(&rec), Some(PlaneClass::Picture));
+        let plane_at =
+            |rec: &Reconstruction, x, y| rec.planes.iter().position(|p| *p.mask.get(x, y));
+        assert_ne!(plane_at(&rec, 30, 36), plane_at(&rec, 30, 20));
+        let looser = ReconstructConfig {
+            merge_colour: 60.0,
+            ..config
+        };
+        let merged = reconstruct(&frame, &det, &mvs, &looser);
+        assert_eq!(class_of_the_face(&merged), Some(PlaneClass::Wall));
+        assert_eq!(plane_at(&merged, 30, 36), plane_at(&merged, 30, 20));
     }
 
     /// In a lone frame the face hangs on the wall: bright and pale it is a window, bright and
@@ -2182,7 +2211,7 @@ mod tests {
             ([120, 240, 245], PlaneClass::Picture),
             ([20, 20, 25], PlaneClass::Monitor),
         ] {
-            let (frame, det, mvs) = face_before_a_wall(Some(colour));
+            let (frame, det, mvs) = face_before_a_wall(Some(colour), 3.0);
             let rec = reconstruct(&frame, &det, &mvs, &config);
             assert_eq!(class_of_the_face(&rec), Some(class), "{colour:?}");
         }
