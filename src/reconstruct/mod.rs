@@ -160,6 +160,10 @@ const UPRIGHT_MIN_HEIGHT_M: f64 = 0.05;
 /// more saturated (seed-5 semantic mAP the same at 0.15, 0.2 and 0.3), and a bright blue sky is
 /// about 0.3.
 const WINDOW_MAX_SATURATION: f64 = 0.3;
+/// A plane hangs on the wall it adjoins (see `hung_on_a_wall`) within this angle, degrees …
+const HUNG_MAX_ANGLE_DEG: f64 = 5.0;
+/// … and this relative difference of their distances.
+const HUNG_MAX_OFFSET: f64 = 0.03;
 /// A non-planar region is taken for the stream's floor where at least this share of its pixels'
 /// rays meet that floor ahead of the camera and their median residual to it is within the
 /// planarity gate.
@@ -1083,10 +1087,11 @@ fn reconstruct_with_up(
         }
     }
 
+    let hung = hung_on_a_wall(&kept, (gw, gh));
     let mut planes: Vec<ReconstructedPlane> = Vec::new();
     // Ceilings (no class among the 11) serve the stitched depth only.
     let mut ceilings: Vec<(Raster<bool>, Vec3)> = Vec::new();
-    for k in kept {
+    for (k, hung) in kept.into_iter().zip(hung) {
         let n = k.q.normalize_or_zero();
         let dist = 1.0 / k.q.length().max(1e-9);
         let area_frac = k.area as f64 / n_grid as f64;
@@ -1116,7 +1121,7 @@ fn reconstruct_with_up(
                     f64::from(k.bbox[2] - k.bbox[0]),
                     f64::from(k.bbox[3] - k.bbox[1]),
                 );
-                Some(if area_frac > 0.06 {
+                Some(if area_frac > 0.06 && !hung {
                     PlaneClass::Wall
                 } else if bright > 3.0 * 200.0 && saturation(k.colour) < WINDOW_MAX_SATURATION {
                     PlaneClass::Window
@@ -1179,6 +1184,45 @@ fn reconstruct_with_up(
 /// The angle of plane `q`'s normal out of the horizontal (0 for an upright plane, π/2 for a level
 /// one; `up` the world up in the same frame), `None` for a degenerate plane. Clamped: a plane
 /// snapped level has |n·up| a rounding error above 1.
+/// Whether each kept plane hangs on a wall: it adjoins a larger plane on nearly the same plane
+/// (normals within [`HUNG_MAX_ANGLE_DEG`], distances within [`HUNG_MAX_OFFSET`]), which it did not
+/// merge with for its colour. Pictures, doors and windows lie millimetres before their wall; a
+/// near door fills more of the view than a wall-sized share.
+fn hung_on_a_wall(kept: &[Kept], (gw, gh): (u32, u32)) -> Vec<bool> {
+    let mut owner = vec![usize::MAX; (gw * gh) as usize];
+    for (i, k) in kept.iter().enumerate() {
+        for (x, y) in k.pixels() {
+            owner[(y * gw + x) as usize] = i;
+        }
+    }
+    let cos_gate = HUNG_MAX_ANGLE_DEG.to_radians().cos();
+    let coplanar = |a: DVec3, b: DVec3| {
+        let (da, db) = (1.0 / a.length(), 1.0 / b.length());
+        a.normalize_or_zero().dot(b.normalize_or_zero()) > cos_gate
+            && (da - db).abs() < HUNG_MAX_OFFSET * da.max(db)
+    };
+    kept.iter()
+        .enumerate()
+        .map(|(i, k)| {
+            let hosts = |j: usize| {
+                j != usize::MAX && j != i && kept[j].area > k.area && coplanar(k.q, kept[j].q)
+            };
+            k.pixels().any(|(x, y)| {
+                [(1i64, 0i64), (-1, 0), (0, 1), (0, -1)]
+                    .iter()
+                    .any(|&(dx, dy)| {
+                        let (xx, yy) = (i64::from(x) + dx, i64::from(y) + dy);
+                        xx >= 0
+                            && yy >= 0
+                            && xx < i64::from(gw)
+                            && yy < i64::from(gh)
+                            && hosts(owner[(yy as u32 * gw + xx as u32) as usize])
+                    })
+            })
+        })
+        .collect()
+}
+
 /// The saturation (HSV: (max − min) / max, 0 for black) of an RGB colour.
 fn saturation(rgb: DVec3) -> f64 {
     let max = rgb.max_element();
@@ -2116,6 +2160,39 @@ mod tests {
         assert_eq!(class(&face(10..39, 27..37)), Some(PlaneClass::Wall));
         // Too few pixels to tell.
         assert_eq!(class(&face(38..39, 30..33)), None);
+    }
+
+    /// On a 64×48 grid: a wall 4 m away (columns 0–39) with a door 1.2 cm before it (columns
+    /// 20–29, rows 10–47: 12 % of the grid), a box face 3 m away beside the wall (columns 40–44)
+    /// and a far piece on the wall's plane that touches nothing (columns 50–59). Only the door
+    /// hangs on the wall.
+    #[test]
+    fn a_plane_on_a_larger_adjoining_plane_hangs_on_it() {
+        let region = |cols: std::ops::Range<u32>, rows: std::ops::Range<u32>, depth: f64| Kept {
+            planar: true,
+            q: DVec3::new(0.0, 0.0, 1.0 / depth),
+            held: false,
+            contact_normal: None,
+            on_floor: false,
+            mask: Raster::from_fn(64, 48, |x, y| cols.contains(&x) && rows.contains(&y)),
+            residual: 0.0,
+            area: cols.len() * rows.len(),
+            colour: DVec3::splat(128.0),
+            bbox: [cols.start, rows.start, cols.end, rows.end],
+        };
+        let mut wall = region(0..40, 0..48, 4.0);
+        let door = region(20..30, 10..48, 3.988);
+        for (x, y) in door.pixels() {
+            *wall.mask.get_mut(x, y) = false;
+        }
+        wall.area -= door.area;
+        let kept = [
+            wall,
+            door,
+            region(40..45, 30..40, 3.0),
+            region(50..60, 0..10, 4.0),
+        ];
+        assert_eq!(hung_on_a_wall(&kept, (64, 48)), [false, true, false, false]);
     }
 
     /// A fronto-parallel face `face_depth` m away (grid rows 34–38, columns 27–36: at 3 m 0.45 m
