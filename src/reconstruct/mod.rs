@@ -1181,9 +1181,6 @@ fn reconstruct_with_up(
     }
 }
 
-/// The angle of plane `q`'s normal out of the horizontal (0 for an upright plane, π/2 for a level
-/// one; `up` the world up in the same frame), `None` for a degenerate plane. Clamped: a plane
-/// snapped level has |n·up| a rounding error above 1.
 /// Whether each kept plane hangs on a wall: it adjoins a larger plane on nearly the same plane
 /// (normals within [`HUNG_MAX_ANGLE_DEG`], distances within [`HUNG_MAX_OFFSET`]), which it did not
 /// merge with for its colour. Pictures, doors and windows lie millimetres before their wall; a
@@ -1233,6 +1230,9 @@ fn saturation(rgb: DVec3) -> f64 {
     }
 }
 
+/// The angle of plane `q`'s normal out of the horizontal (0 for an upright plane, π/2 for a level
+/// one; `up` the world up in the same frame), `None` for a degenerate plane. Clamped: a plane
+/// snapped level has |n·up| a rounding error above 1.
 fn tilt(q: DVec3, up: DVec3) -> Option<f64> {
     q.try_normalize().map(|n| n.dot(up).abs().min(1.0).asin())
 }
@@ -2028,25 +2028,36 @@ mod tests {
         }
     }
 
-    /// A blank wall 3 m ahead whose MVS inverse depths scatter ±15 % (too far from any plane for
-    /// the planarity gate), standing on a matched floor: on its own it is rejected as non-planar;
-    /// in a stream that has seen the floor it takes the upright plane of its floor line.
     /// The two regions of the floor-line tests: a wall over grid rows 0–38, the floor below.
     /// Grid rows from 39 on are floor: the boundary ray at row 38.5 is 15 grid pixels below the
     /// centre row 23.5 (grid focal length 30), so it meets the floor 1.5·30/15 = 3 m away.
     const FLOOR_LINE_WALL_ROWS: std::ops::Range<u32> = 0..39;
 
     fn floor_line_wall_and_floor() -> Detections {
+        row_bands(&[FLOOR_LINE_WALL_ROWS, 39..48])
+    }
+
+    /// Detections on the 64×48 grid of [`floor_line_frame`], one region per band of grid rows
+    /// (full width); rows in no band are labelled past the last region.
+    fn row_bands(bands: &[std::ops::Range<u32>]) -> Detections {
         let (gw, gh) = (64u32, 48u32);
-        let instance = |rows: std::ops::Range<u32>| {
-            let bbox = [0, rows.start * 4, 256, rows.end * 4];
-            instance_of(Raster::from_fn(gw, gh, |_, y| rows.contains(&y)), bbox)
+        let band_of = |y: u32| {
+            bands
+                .iter()
+                .position(|b| b.contains(&y))
+                .unwrap_or(bands.len())
         };
         Detections {
             frame_id: 3,
             scale: 4,
-            labels: Raster::from_fn(gw, gh, |_, y| u32::from(!FLOOR_LINE_WALL_ROWS.contains(&y))),
-            instances: vec![instance(FLOOR_LINE_WALL_ROWS), instance(39..48)],
+            labels: Raster::from_fn(gw, gh, |_, y| band_of(y) as u32),
+            instances: bands
+                .iter()
+                .map(|rows| {
+                    let bbox = [0, rows.start * 4, 256, rows.end * 4];
+                    instance_of(Raster::from_fn(gw, gh, |_, y| rows.contains(&y)), bbox)
+                })
+                .collect(),
         }
     }
 
@@ -2071,6 +2082,9 @@ mod tests {
         assert!((dist - want).abs() < 0.05, "{dist} m");
     }
 
+    /// A blank wall 3 m ahead whose MVS inverse depths scatter ±15 % (too far from any plane for
+    /// the planarity gate), standing on a matched floor: on its own it is rejected as non-planar;
+    /// in a stream that has seen the floor it takes the upright plane of its floor line.
     #[test]
     fn a_non_planar_region_standing_on_the_floor_takes_the_plane_of_its_floor_line() {
         let (mut stream, config) = stream_that_has_seen_the_floor();
@@ -2490,21 +2504,11 @@ mod tests {
     fn a_floor_region_holding_clutter_takes_the_floor_the_stream_has_seen() {
         let (mut stream, config) = stream_that_has_seen_the_floor();
         let frame = floor_line_frame();
-        let (gw, gh) = (64u32, 48u32);
         // Rows 30–47 are one region: two thirds of its pixels exactly on the floor, a third on a
         // fronto-parallel surface 1 m away (table legs, clutter), which pulls its pooled plane off.
-        let rows = 30..48u32;
         let floor = Vec3::new(0.0, 1.0 / 1.5, 0.0);
         let clutter = |x: u32, y: u32| (x * 7 + y * 3).is_multiple_of(3);
-        let det = Detections {
-            frame_id: 3,
-            scale: 4,
-            labels: Raster::from_fn(gw, gh, |_, y| u32::from(!rows.contains(&y))),
-            instances: vec![instance_of(
-                Raster::from_fn(gw, gh, |_, y| rows.contains(&y)),
-                [0, rows.start * 4, 256, rows.end * 4],
-            )],
-        };
+        let det = row_bands(std::slice::from_ref(&(30..48)));
         let mvs = floor_line_mvs(&frame, |x, y| {
             if clutter(x, y) {
                 Vec3::new(0.0, 0.0, 1.0)
@@ -2545,20 +2549,10 @@ mod tests {
     fn a_floor_region_pulled_to_a_slanted_plane_takes_the_floor_the_stream_has_seen() {
         let (mut stream, config) = stream_that_has_seen_the_floor();
         let frame = floor_line_frame();
-        let (gw, gh) = (64u32, 48u32);
         // Rows 40–47 (the floor 1.8–2.8 m away): half the pixels on it, half on a
         // fronto-parallel surface 2.2 m away, which the short band fits with a slanted plane.
-        let rows = 40..48u32;
         let floor = Vec3::new(0.0, 1.0 / 1.5, 0.0);
-        let det = Detections {
-            frame_id: 3,
-            scale: 4,
-            labels: Raster::from_fn(gw, gh, |_, y| u32::from(!rows.contains(&y))),
-            instances: vec![instance_of(
-                Raster::from_fn(gw, gh, |_, y| rows.contains(&y)),
-                [0, rows.start * 4, 256, rows.end * 4],
-            )],
-        };
+        let det = row_bands(std::slice::from_ref(&(40..48)));
         let mvs = floor_line_mvs(&frame, |x, y| {
             if (x * 7 + y * 3).is_multiple_of(2) {
                 Vec3::new(0.0, 0.0, 1.0 / 2.2)
