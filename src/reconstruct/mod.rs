@@ -53,10 +53,11 @@ pub struct ReconstructConfig {
     /// plane is below this. By default 0.06.
     pub planarity_gate: f32,
     /// Largest angle between the pooled normals of two regions merged into one plane, degrees (the
-    /// pooled normals of small regions are noisy: a thin stripe of a striped wall is 20–35° off in
-    /// azimuth; the planarity test of both sides against the union decides). By default 45
-    /// (measured on four synthetic rooms, 100 frames each: mean plane AP 0.441 at 45, 0.439 at 90;
-    /// 25 kept striped walls in pieces).
+    /// pooled normals of small regions are noisy; the planarity test of both sides against the
+    /// union decides). By default 45 (measured on four synthetic rooms, 100 frames each: mean plane
+    /// AP 0.441 at 45, 0.439 at 90). The normal of a thin stripe of a striped wall can be 45–100°
+    /// off in azimuth: a thin upright pair may merge over this gate under stricter colour and depth
+    /// tests (`THIN_FOOTPRINT_WIDTH`).
     pub merge_angle_deg: f32,
     /// Two regions merge when the median relative inverse-depth residual of each region's pixels to
     /// their union's pooled plane is below this. By default 0.05.
@@ -186,6 +187,19 @@ const FACE_SOFA_TOP_M: f64 = 0.95;
 const FACE_SOFA_WIDTH_M: f64 = 1.0;
 /// … m, else a cabinet.
 const FACE_LOW_TOP_M: f64 = 0.65;
+/// A merge side is thin where its footprint is narrower than this (`PlaneFit::footprint_width`,
+/// normalised image units: about a 20-pixel strip at a focal length of 577 px). A thin side merges
+/// across the angle gate only with a mean colour closer than this (0–255 per channel, L2) …
+const THIN_FOOTPRINT_WIDTH: f64 = 0.01;
+const THIN_MERGE_COLOUR: f64 = 30.0;
+/// … and both sides within this fraction of `merge_depth` of the union's plane. Adjacent stripes of
+/// seed 1's wallpaper are 5–35 colour levels apart and lie 0.007–0.04 off their union (median
+/// 0.019); the thin pairs of seed 7 were further off (median 0.034, colours 10–45).
+const THIN_MERGE_DEPTH_FRACTION: f32 = 0.5;
+/// … and where both sides are upright within this many degrees (they differ in azimuth only, as a
+/// stripe's noisy normal does). A thin floor strip along a wall's foot lies on the wall's plane by
+/// the contact line's own depth, and merging it confirmed a false plane on seed 3's map.
+const THIN_MERGE_MAX_TILT: f64 = 20.0;
 /// A region is taken for a ceiling only where this fraction of its pixels look above the horizon.
 const CEILING_MIN_UPWARD: f64 = 0.9;
 
@@ -278,6 +292,23 @@ impl PlaneFit {
         }
         let q = self.ata.inverse() * self.atb;
         q.is_finite().then_some(q)
+    }
+
+    /// The width of the fitted pixels' footprint across its narrowest direction: the smaller
+    /// principal standard deviation of their weighted ray coordinates (normalised image units,
+    /// `r.z = 1`). The normal of a thin footprint is barely constrained across it.
+    fn footprint_width(&self) -> f64 {
+        let w = self.ata.z_axis.z;
+        if w <= 0.0 {
+            return 0.0;
+        }
+        let (mx, my) = (self.ata.z_axis.x / w, self.ata.z_axis.y / w);
+        let cxx = self.ata.x_axis.x / w - mx * mx;
+        let cyy = self.ata.y_axis.y / w - my * my;
+        let cxy = self.ata.x_axis.y / w - mx * my;
+        let half_trace = 0.5 * (cxx + cyy);
+        let smaller = half_trace - (0.25 * (cxx - cyy).powi(2) + cxy * cxy).sqrt();
+        smaller.max(0.0).sqrt()
     }
 
     /// The plane with its normal held to the unit `normal`: q = λ·normal minimising
@@ -658,14 +689,33 @@ fn reconstruct_with_up(
                     fit: ca.fit.merged(cb.fit),
                     ..Candidate::empty()
                 };
-                if cos <= cos_gate || colour >= f64::from(config.merge_colour) {
+                // The pooled normal of a thin region (a stripe of a striped wall) says little across
+                // it: such a pair may merge whatever the angle where their colours are closer and
+                // both lie closer on the union's plane.
+                let tilted = cos <= cos_gate;
+                let upright = |c: &Candidate| match (up_cam, c.q().try_normalize()) {
+                    (Some(up), Some(n)) => n.dot(up).abs() < THIN_MERGE_MAX_TILT.to_radians().sin(),
+                    _ => false,
+                };
+                let thin = ca.fit.footprint_width().min(cb.fit.footprint_width())
+                    < THIN_FOOTPRINT_WIDTH
+                    && upright(ca)
+                    && upright(cb);
+                if (tilted && !(thin && colour < THIN_MERGE_COLOUR))
+                    || colour >= f64::from(config.merge_colour)
+                {
                     return None;
                 }
                 // Each side must lie on the union's plane: a median over the union alone lets a
                 // large floor swallow the small desk top parallel to it.
                 let q = union.q();
                 let r = residual_of(q, &ca.members, false).max(residual_of(q, &cb.members, false));
-                (r < config.merge_depth).then_some((r, a, b))
+                let gate = if tilted {
+                    config.merge_depth * THIN_MERGE_DEPTH_FRACTION
+                } else {
+                    config.merge_depth
+                };
+                (r < gate).then_some((r, a, b))
             })
             .collect();
         if scored.is_empty() {
@@ -2290,6 +2340,89 @@ mod tests {
         let merged = reconstruct(&frame, &det, &mvs, &looser);
         assert_eq!(class_of_the_face(&merged), Some(PlaneClass::Wall));
         assert_eq!(plane_at(&merged, 30, 36), plane_at(&merged, 30, 20));
+    }
+
+    /// A footprint's width is its smaller principal standard deviation: a strip of rays at
+    /// x = ±0.01 spanning y ∈ [−1, 1] is 0.01 wide, whatever its length or weights.
+    #[test]
+    fn the_footprint_width_is_the_narrow_spread_of_the_rays() {
+        let mut fit = PlaneFit::EMPTY;
+        for y in [-1.0, 0.0, 1.0] {
+            for x in [-0.01, 0.01] {
+                fit.add(DVec3::new(x + 0.3, y, 1.0), 0.25, 2.0);
+            }
+        }
+        assert!((fit.footprint_width() - 0.01).abs() < 1e-9);
+        assert_eq!(PlaneFit::EMPTY.footprint_width(), 0.0);
+    }
+
+    /// A striped wall 4 m ahead, one detector region per stripe (2 of 160 grid columns). Each
+    /// stripe's inverse depths lean 50° about the vertical, one way and the other in turn (a
+    /// wallpaper's aliased MVS depth), so neighbouring stripes' pooled normals are 100° apart, over
+    /// the 45° merge gate; their depths lie within
+    /// 0.4 % of the wall. Stripes 19 colour levels apart merge into one wall; 45 apart (still
+    /// under `merge_colour`) they stay apart.
+    fn striped_wall(colour_step: u8) -> Reconstruction {
+        let k = Intrinsics::new(577.0, 577.0, 319.5, 239.5, 640, 480).unwrap();
+        let (gw, gh) = (160u32, 120u32);
+        let k_grid = k.downscaled(4);
+        let stripe_of = |x: u32| x / 2;
+        let pale = |x: u32| stripe_of(x) % 2 == 0;
+        let rgb = image::RgbImage::from_fn(640, 480, |x, _| {
+            let tint = if pale(x / 4) { colour_step } else { 0 };
+            image::Rgb([150 + tint, 180 - tint / 2, 160])
+        });
+        let frame = PosedFrame::new(3, 0, rgb, None, k, level_camera()).unwrap();
+        let lean = 0.25 * 50f32.to_radians().tan();
+        let q = |x: u32, _y: u32| {
+            let centre = k_grid.ray(f64::from(stripe_of(x) * 2) + 0.5, 0.0).x as f32;
+            let lean = if pale(x) { lean } else { -lean };
+            Vec3::new(lean, 0.0, 0.25 - lean * centre)
+        };
+        let stripes = gw / 2;
+        let det = Detections {
+            frame_id: 3,
+            scale: 4,
+            labels: Raster::from_fn(gw, gh, |x, _| stripe_of(x)),
+            instances: (0..stripes)
+                .map(|i| {
+                    let mask = Raster::from_fn(gw, gh, |x, _| stripe_of(x) == i);
+                    instance_of(mask, [i * 8, 0, i * 8 + 8, 480])
+                })
+                .collect(),
+        };
+        let mvs = MvsOutput {
+            frame_id: 3,
+            work_intrinsics: k_grid,
+            planes_work: Raster::from_fn(gw, gh, |x, y| (-q(x, y)).to_array()),
+            confidence_work: Raster::filled(gw, gh, 1.0),
+            matchability_work: Raster::filled(gw, gh, 0.4),
+            depth: Raster::filled(640, 480, 4.0),
+            timings: Default::default(),
+        };
+        reconstruct(&frame, &det, &mvs, &ReconstructConfig::default())
+    }
+
+    #[test]
+    fn thin_stripes_of_one_wall_merge_across_their_noisy_normals() {
+        let rec = striped_wall(19);
+        let wall = rec
+            .planes
+            .iter()
+            .find(|p| *p.mask.get(10, 60))
+            .expect("a plane over the wall");
+        assert!(*wall.mask.get(150, 60), "one plane from side to side");
+        let covered = wall.mask.as_slice().iter().filter(|&&m| m).count();
+        assert!(
+            covered * 10 >= 160 * 120 * 9,
+            "{covered} of 19200 grid pixels"
+        );
+        let normal = (-wall.plane.p).as_vec3().normalize_or_zero();
+        assert!(normal.angle_between(Vec3::Z).to_degrees() < 3.0, "{normal}");
+
+        let apart = striped_wall(40);
+        let plane_at = |x, y| apart.planes.iter().position(|p| *p.mask.get(x, y));
+        assert_ne!(plane_at(10, 60), plane_at(150, 60));
     }
 
     /// In a lone frame the face hangs on the wall: bright and pale it is a window, bright and
