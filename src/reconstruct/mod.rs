@@ -165,6 +165,14 @@ const WINDOW_MAX_SATURATION: f64 = 0.3;
 const HUNG_MAX_ANGLE_DEG: f64 = 5.0;
 /// … and this relative difference of their distances.
 const HUNG_MAX_OFFSET: f64 = 0.03;
+/// A plane is framed by another (see `onto_framing_planes`) that owns at least this share of its
+/// outline …
+const ENCLOSED_MIN_OUTLINE: f64 = 0.5;
+/// … within this angle, degrees; it lies on or behind its frame up to this fraction of the
+/// frame's depth. Four 100-frame subsets (seeds 5 / 1 / 3 / 7): seed-7 AP@0.2 m 0.462 → 0.472,
+/// semantic mAP 0.510 → 0.520; an angle of 60° or 30 % behind gave the same within 0.002.
+const ENCLOSED_MAX_ANGLE_DEG: f64 = 45.0;
+const ENCLOSED_MAX_BEHIND: f64 = 0.15;
 /// A non-planar region is taken for the stream's floor where at least this share of its pixels'
 /// rays meet that floor ahead of the camera and their median residual to it is within the
 /// planarity gate.
@@ -1137,6 +1145,7 @@ fn reconstruct_with_up(
         }
     }
 
+    onto_framing_planes(&mut kept, (gw, gh), &ray);
     let hung = hung_on_a_wall(&kept, (gw, gh));
     let mut planes: Vec<ReconstructedPlane> = Vec::new();
     // Ceilings (no class among the 11) serve the stitched depth only.
@@ -1236,12 +1245,7 @@ fn reconstruct_with_up(
 /// merge with for its colour. Pictures, doors and windows lie millimetres before their wall; a
 /// near door fills more of the view than a wall-sized share.
 fn hung_on_a_wall(kept: &[Kept], (gw, gh): (u32, u32)) -> Vec<bool> {
-    let mut owner = vec![usize::MAX; (gw * gh) as usize];
-    for (i, k) in kept.iter().enumerate() {
-        for (x, y) in k.pixels() {
-            owner[(y * gw + x) as usize] = i;
-        }
-    }
+    let owner = owners(kept, gw, gh);
     let cos_gate = HUNG_MAX_ANGLE_DEG.to_radians().cos();
     let coplanar = |a: DVec3, b: DVec3| {
         let (da, db) = (1.0 / a.length(), 1.0 / b.length());
@@ -1268,6 +1272,80 @@ fn hung_on_a_wall(kept: &[Kept], (gw, gh): (u32, u32)) -> Vec<bool> {
             })
         })
         .collect()
+}
+
+/// The index of the kept plane over each grid pixel (`usize::MAX` where none), row-major.
+fn owners(kept: &[Kept], gw: u32, gh: u32) -> Vec<usize> {
+    let mut owner = vec![usize::MAX; (gw * gh) as usize];
+    for (i, k) in kept.iter().enumerate() {
+        for (x, y) in k.pixels() {
+            owner[(y * gw + x) as usize] = i;
+        }
+    }
+    owner
+}
+
+/// Moves each plane that lies on or behind the larger plane framing it onto that plane. The frame
+/// is the plane owning the most grid pixels along its outline (image borders aside), at least
+/// [`ENCLOSED_MIN_OUTLINE`] of them, within [`ENCLOSED_MAX_ANGLE_DEG`]; "on or behind" is the
+/// median ratio of the two planes' depths over its pixels, from 1 − [`HUNG_MAX_OFFSET`] to
+/// 1 + [`ENCLOSED_MAX_BEHIND`]. A surface framed by a wall can lie behind it only through an
+/// opening: what the frame surrounds is a door, picture or window on it whose own plane is off.
+/// Seed 7's wooden door was pooled 20–40° off its wall, its depth within 1–4 % of the wall's.
+fn onto_framing_planes(kept: &mut [Kept], (gw, gh): (u32, u32), ray: &impl Fn(u32, u32) -> DVec3) {
+    let owner = owners(kept, gw, gh);
+    let cos_gate = ENCLOSED_MAX_ANGLE_DEG.to_radians().cos();
+    let frames: Vec<(usize, DVec3)> = kept
+        .iter()
+        .enumerate()
+        .filter_map(|(i, k)| {
+            let mut outline = 0usize;
+            let mut counts: Vec<(usize, usize)> = Vec::new();
+            for (x, y) in k.pixels() {
+                for (dx, dy) in [(1i64, 0i64), (-1, 0), (0, 1), (0, -1)] {
+                    let (xx, yy) = (i64::from(x) + dx, i64::from(y) + dy);
+                    if xx < 0 || yy < 0 || xx >= i64::from(gw) || yy >= i64::from(gh) {
+                        continue;
+                    }
+                    let j = owner[(yy as u32 * gw + xx as u32) as usize];
+                    if j == i {
+                        continue;
+                    }
+                    outline += 1;
+                    if j != usize::MAX {
+                        match counts.iter_mut().find(|(o, _)| *o == j) {
+                            Some((_, c)) => *c += 1,
+                            None => counts.push((j, 1)),
+                        }
+                    }
+                }
+            }
+            let (j, count) = counts.into_iter().max_by_key(|&(_, c)| c)?;
+            let frame = &kept[j];
+            if frame.area <= k.area
+                || (count as f64) < ENCLOSED_MIN_OUTLINE * outline as f64
+                || k.q.normalize_or_zero().dot(frame.q.normalize_or_zero()) <= cos_gate
+            {
+                return None;
+            }
+            // Depth on k over depth on the frame, along each of k's rays.
+            let ratios: Vec<f64> = k
+                .pixels()
+                .filter_map(|(x, y)| {
+                    let r = ray(x, y);
+                    let (sk, sf) = (k.q.dot(r), frame.q.dot(r));
+                    (sk > 0.0 && sf > 0.0).then_some(sf / sk)
+                })
+                .collect();
+            let behind = median(ratios)?;
+            (1.0 - HUNG_MAX_OFFSET..=1.0 + ENCLOSED_MAX_BEHIND)
+                .contains(&behind)
+                .then_some((i, frame.q))
+        })
+        .collect();
+    for (i, q) in frames {
+        kept[i].q = q;
+    }
 }
 
 /// The saturation (HSV: (max − min) / max, 0 for black) of an RGB colour.
@@ -2257,6 +2335,58 @@ mod tests {
             region(50..60, 0..10, 4.0),
         ];
         assert_eq!(hung_on_a_wall(&kept, (64, 48)), [false, true, false, false]);
+    }
+
+    /// On a 64×48 grid, a wall 4 m away framing five pieces. A door pooled 30° off the wall about
+    /// its centre (on the wall there), and a piece parallel to the wall 10 % behind it, move onto
+    /// the wall. A face 3 m away (before the wall), a piece 30 % behind (seen through an opening)
+    /// and a piece 5 % behind in a hole of the wall (nothing frames it) keep their planes.
+    #[test]
+    fn a_plane_framed_by_a_wall_and_not_before_it_moves_onto_the_wall() {
+        let k_grid = floor_line_frame().intrinsics.downscaled(4);
+        let ray = |x: u32, y: u32| k_grid.ray(f64::from(x), f64::from(y));
+        let fronto = |depth: f64| DVec3::new(0.0, 0.0, 1.0 / depth);
+        let region = |cols: std::ops::Range<u32>, rows: std::ops::Range<u32>, q: DVec3| Kept {
+            planar: true,
+            q,
+            held: false,
+            contact_normal: None,
+            on_floor: false,
+            mask: Raster::from_fn(64, 48, |x, y| cols.contains(&x) && rows.contains(&y)),
+            residual: 0.0,
+            area: cols.len() * rows.len(),
+            colour: DVec3::splat(128.0),
+            bbox: [cols.start, rows.start, cols.end, rows.end],
+        };
+        let tilted = {
+            let n = DVec3::new(30f64.to_radians().sin(), 0.0, 30f64.to_radians().cos());
+            let centre = ray(12, 29) * 4.0;
+            n / n.dot(centre)
+        };
+        let pieces = [
+            region(8..16, 10..48, tilted),
+            region(40..46, 20..30, fronto(4.4)),
+            region(20..26, 20..30, fronto(3.0)),
+            region(30..36, 20..30, fronto(5.2)),
+            region(50..54, 20..30, fronto(4.2)),
+        ];
+        let hole = |x: u32, y: u32| (48..60).contains(&x) && (18..32).contains(&y);
+        let mut wall = region(0..64, 0..48, fronto(4.0));
+        for (x, y) in wall.pixels().collect::<Vec<_>>() {
+            if hole(x, y) || pieces.iter().any(|p| *p.mask.get(x, y)) {
+                *wall.mask.get_mut(x, y) = false;
+                wall.area -= 1;
+            }
+        }
+        let pooled: Vec<DVec3> = pieces.iter().map(|p| p.q).collect();
+        let mut kept: Vec<Kept> = std::iter::once(wall).chain(pieces).collect();
+        onto_framing_planes(&mut kept, (64, 48), &ray);
+        assert_eq!(kept[0].q, fronto(4.0));
+        let moved: Vec<bool> = kept[1..].iter().map(|k| k.q == fronto(4.0)).collect();
+        assert_eq!(moved, [true, true, false, false, false]);
+        for (k, q) in kept[3..].iter().zip(&pooled[2..]) {
+            assert_eq!(k.q, *q);
+        }
     }
 
     /// A fronto-parallel face `face_depth` m away (grid rows 34–38, columns 27–36: at 3 m 0.45 m
