@@ -167,12 +167,12 @@ const HUNG_MAX_ANGLE_DEG: f64 = 5.0;
 const HUNG_MAX_OFFSET: f64 = 0.03;
 /// A plane is framed by another (see `onto_framing_planes`) that owns at least this share of its
 /// outline …
-const ENCLOSED_MIN_OUTLINE: f64 = 0.5;
+const FRAMED_MIN_OUTLINE: f64 = 0.5;
 /// … within this angle, degrees; it lies on or behind its frame up to this fraction of the
 /// frame's depth. Four 100-frame subsets (seeds 5 / 1 / 3 / 7): seed-7 AP@0.2 m 0.462 → 0.472,
 /// semantic mAP 0.510 → 0.520; an angle of 60° or 30 % behind gave the same within 0.002.
-const ENCLOSED_MAX_ANGLE_DEG: f64 = 45.0;
-const ENCLOSED_MAX_BEHIND: f64 = 0.15;
+const FRAMED_MAX_ANGLE_DEG: f64 = 45.0;
+const FRAMED_MAX_BEHIND: f64 = 0.15;
 /// A non-planar region is taken for the stream's floor where at least this share of its pixels'
 /// rays meet that floor ahead of the camera and their median residual to it is within the
 /// planarity gate.
@@ -705,8 +705,9 @@ fn reconstruct_with_up(
                     (Some(up), Some(n)) => n.dot(up).abs() < THIN_MERGE_MAX_TILT.to_radians().sin(),
                     _ => false,
                 };
-                let thin = ca.fit.footprint_width().min(cb.fit.footprint_width())
-                    < THIN_FOOTPRINT_WIDTH
+                let thin = tilted
+                    && ca.fit.footprint_width().min(cb.fit.footprint_width())
+                        < THIN_FOOTPRINT_WIDTH
                     && upright(ca)
                     && upright(cb);
                 if (tilted && !(thin && colour < THIN_MERGE_COLOUR))
@@ -1287,14 +1288,14 @@ fn owners(kept: &[Kept], gw: u32, gh: u32) -> Vec<usize> {
 
 /// Moves each plane that lies on or behind the larger plane framing it onto that plane. The frame
 /// is the plane owning the most grid pixels along its outline (image borders aside), at least
-/// [`ENCLOSED_MIN_OUTLINE`] of them, within [`ENCLOSED_MAX_ANGLE_DEG`]; "on or behind" is the
+/// [`FRAMED_MIN_OUTLINE`] of them, within [`FRAMED_MAX_ANGLE_DEG`]; "on or behind" is the
 /// median ratio of the two planes' depths over its pixels, from 1 − [`HUNG_MAX_OFFSET`] to
-/// 1 + [`ENCLOSED_MAX_BEHIND`]. A surface framed by a wall can lie behind it only through an
+/// 1 + [`FRAMED_MAX_BEHIND`]. A surface framed by a wall can lie behind it only through an
 /// opening: what the frame surrounds is a door, picture or window on it whose own plane is off.
 /// Seed 7's wooden door was pooled 20–40° off its wall, its depth within 1–4 % of the wall's.
 fn onto_framing_planes(kept: &mut [Kept], (gw, gh): (u32, u32), ray: &impl Fn(u32, u32) -> DVec3) {
     let owner = owners(kept, gw, gh);
-    let cos_gate = ENCLOSED_MAX_ANGLE_DEG.to_radians().cos();
+    let cos_gate = FRAMED_MAX_ANGLE_DEG.to_radians().cos();
     let frames: Vec<(usize, DVec3)> = kept
         .iter()
         .enumerate()
@@ -1323,7 +1324,7 @@ fn onto_framing_planes(kept: &mut [Kept], (gw, gh): (u32, u32), ray: &impl Fn(u3
             let (j, count) = counts.into_iter().max_by_key(|&(_, c)| c)?;
             let frame = &kept[j];
             if frame.area <= k.area
-                || (count as f64) < ENCLOSED_MIN_OUTLINE * outline as f64
+                || (count as f64) < FRAMED_MIN_OUTLINE * outline as f64
                 || k.q.normalize_or_zero().dot(frame.q.normalize_or_zero()) <= cos_gate
             {
                 return None;
@@ -1338,7 +1339,7 @@ fn onto_framing_planes(kept: &mut [Kept], (gw, gh): (u32, u32), ray: &impl Fn(u3
                 })
                 .collect();
             let behind = median(ratios)?;
-            (1.0 - HUNG_MAX_OFFSET..=1.0 + ENCLOSED_MAX_BEHIND)
+            (1.0 - HUNG_MAX_OFFSET..=1.0 + FRAMED_MAX_BEHIND)
                 .contains(&behind)
                 .then_some((i, frame.q))
         })
