@@ -168,10 +168,13 @@ const HUNG_MAX_OFFSET: f64 = 0.03;
 /// A plane is framed by another (see `onto_framing_planes`) that owns at least this share of its
 /// outline …
 const FRAMED_MIN_OUTLINE: f64 = 0.5;
-/// … within this angle, degrees; it lies on or behind its frame up to this fraction of the
-/// frame's depth. Four 100-frame subsets (seeds 5 / 1 / 3 / 7): seed-7 AP@0.2 m 0.462 → 0.472,
-/// semantic mAP 0.510 → 0.520; an angle of 60° or 30 % behind gave the same within 0.002.
+/// … within this angle, degrees; it lies on its frame (up to this fraction of the frame's depth
+/// before it: a small plane's own depth is a few per cent off at 6 m) or behind it (up to the
+/// second). Four 100-frame subsets (seeds 5 / 1 / 3 / 7), with 3 % before: seed-7 AP@0.2 m 0.462
+/// → 0.472, semantic mAP 0.510 → 0.520 (an angle of 60° or 30 % behind gave the same within
+/// 0.002); with 5 % seed 7 0.481, seed 5 0.659 → 0.656; 8 % as 5 %.
 const FRAMED_MAX_ANGLE_DEG: f64 = 45.0;
+const FRAMED_MAX_BEFORE: f64 = 0.05;
 const FRAMED_MAX_BEHIND: f64 = 0.15;
 /// A non-planar region is taken for the stream's floor where at least this share of its pixels'
 /// rays meet that floor ahead of the camera and their median residual to it is within the
@@ -1289,7 +1292,7 @@ fn owners(kept: &[Kept], gw: u32, gh: u32) -> Vec<usize> {
 /// Moves each plane that lies on or behind the larger plane framing it onto that plane. The frame
 /// is the plane owning the most grid pixels along its outline (image borders aside), at least
 /// [`FRAMED_MIN_OUTLINE`] of them, within [`FRAMED_MAX_ANGLE_DEG`]; "on or behind" is the
-/// median ratio of the two planes' depths over its pixels, from 1 − [`HUNG_MAX_OFFSET`] to
+/// median ratio of the two planes' depths over its pixels, from 1 − [`FRAMED_MAX_BEFORE`] to
 /// 1 + [`FRAMED_MAX_BEHIND`]. A surface framed by a wall can lie behind it only through an
 /// opening: what the frame surrounds is a door, picture or window on it whose own plane is off.
 /// Seed 7's wooden door was pooled 20–40° off its wall, its depth within 1–4 % of the wall's.
@@ -1339,7 +1342,7 @@ fn onto_framing_planes(kept: &mut [Kept], (gw, gh): (u32, u32), ray: &impl Fn(u3
                 })
                 .collect();
             let behind = median(ratios)?;
-            (1.0 - HUNG_MAX_OFFSET..=1.0 + FRAMED_MAX_BEHIND)
+            (1.0 - FRAMED_MAX_BEFORE..=1.0 + FRAMED_MAX_BEHIND)
                 .contains(&behind)
                 .then_some((i, frame.q))
         })
@@ -2338,12 +2341,13 @@ mod tests {
         assert_eq!(hung_on_a_wall(&kept, (64, 48)), [false, true, false, false]);
     }
 
-    /// On a 64×48 grid, a wall 4 m away framing five pieces. A door pooled 30° off the wall about
-    /// its centre (on the wall there), and a piece parallel to the wall 10 % behind it, move onto
-    /// the wall. A face 3 m away (before the wall), a piece 30 % behind (seen through an opening)
-    /// and a piece 5 % behind in a hole of the wall (nothing frames it) keep their planes.
+    /// On a 64×48 grid, a wall 4 m away framing seven pieces. A door pooled 30° off the wall about
+    /// its centre (on the wall there), a piece parallel to the wall 10 % behind it and one 3.75 %
+    /// before it move onto the wall. Faces 3 m and 3.7 m away (7.5 % before the wall), a piece 30 %
+    /// behind (seen through an opening) and a piece 5 % behind in a hole of the wall (nothing
+    /// frames it) keep their planes.
     #[test]
-    fn a_plane_framed_by_a_wall_and_not_before_it_moves_onto_the_wall() {
+    fn a_plane_framed_by_a_wall_and_on_or_behind_it_moves_onto_the_wall() {
         let k_grid = floor_line_frame().intrinsics.downscaled(4);
         let ray = |x: u32, y: u32| k_grid.ray(f64::from(x), f64::from(y));
         let fronto = |depth: f64| DVec3::new(0.0, 0.0, 1.0 / depth);
@@ -2370,6 +2374,8 @@ mod tests {
             region(20..26, 20..30, fronto(3.0)),
             region(30..36, 20..30, fronto(5.2)),
             region(50..54, 20..30, fronto(4.2)),
+            region(30..36, 35..45, fronto(3.85)),
+            region(20..26, 35..45, fronto(3.7)),
         ];
         let hole = |x: u32, y: u32| (48..60).contains(&x) && (18..32).contains(&y);
         let mut wall = region(0..64, 0..48, fronto(4.0));
@@ -2384,9 +2390,9 @@ mod tests {
         onto_framing_planes(&mut kept, (64, 48), &ray);
         assert_eq!(kept[0].q, fronto(4.0));
         let moved: Vec<bool> = kept[1..].iter().map(|k| k.q == fronto(4.0)).collect();
-        assert_eq!(moved, [true, true, false, false, false]);
-        for (k, q) in kept[3..].iter().zip(&pooled[2..]) {
-            assert_eq!(k.q, *q);
+        assert_eq!(moved, [true, true, false, false, false, true, false]);
+        for i in [2, 3, 4, 6] {
+            assert_eq!(kept[i + 1].q, pooled[i]);
         }
     }
 
