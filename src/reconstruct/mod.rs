@@ -203,9 +203,10 @@ const FACE_LOW_TOP_M: f64 = 0.65;
 /// across the angle gate only with a mean colour closer than this (0–255 per channel, L2) …
 const THIN_FOOTPRINT_WIDTH: f64 = 0.01;
 const THIN_MERGE_COLOUR: f64 = 30.0;
-/// … and both sides within this fraction of `merge_depth` of the union's plane. Adjacent stripes of
-/// seed 1's wallpaper are 5–35 colour levels apart and lie 0.007–0.04 off their union (median
-/// 0.019); the thin pairs of seed 7 were further off (median 0.034, colours 10–45).
+/// … and both sides within this fraction of `merge_depth` of the union's plane. The thin pairs
+/// over the angle gate that `merge_depth` alone would merge (100-frame subsets, 10th–90th
+/// percentile): on seed 1's striped wallpaper 5–34 colour levels apart and 0.007–0.042 off their
+/// union (median 0.019); on seed 7 10–45 levels and 0.018–0.046 (median 0.034).
 const THIN_MERGE_DEPTH_FRACTION: f32 = 0.5;
 /// … and where both sides are upright within this many degrees (they differ in azimuth only, as a
 /// stripe's noisy normal does). A thin floor strip along a wall's foot lies on the wall's plane by
@@ -704,9 +705,10 @@ fn reconstruct_with_up(
                 // it: such a pair may merge whatever the angle where their colours are closer and
                 // both lie closer on the union's plane.
                 let tilted = cos <= cos_gate;
-                let upright = |c: &Candidate| match (up_cam, c.q().try_normalize()) {
-                    (Some(up), Some(n)) => n.dot(up).abs() < THIN_MERGE_MAX_TILT.to_radians().sin(),
-                    _ => false,
+                let upright = |c: &Candidate| {
+                    up_cam
+                        .and_then(|up| tilt(c.q(), up))
+                        .is_some_and(|t| t < THIN_MERGE_MAX_TILT.to_radians())
                 };
                 let thin = tilted
                     && ca.fit.footprint_width().min(cb.fit.footprint_width())
@@ -1149,8 +1151,10 @@ fn reconstruct_with_up(
         }
     }
 
-    onto_framing_planes(&mut kept, (gw, gh), &ray);
-    let hung = hung_on_a_wall(&kept, (gw, gh));
+    // Framing changes planes, not masks: one owner raster serves both.
+    let owner = owners(&kept, gw, gh);
+    onto_framing_planes(&mut kept, &owner, (gw, gh), &ray);
+    let hung = hung_on_a_wall(&kept, &owner, (gw, gh));
     let mut planes: Vec<ReconstructedPlane> = Vec::new();
     // Ceilings (no class among the 11) serve the stitched depth only.
     let mut ceilings: Vec<(Raster<bool>, Vec3)> = Vec::new();
@@ -1248,8 +1252,7 @@ fn reconstruct_with_up(
 /// (normals within [`HUNG_MAX_ANGLE_DEG`], distances within [`HUNG_MAX_OFFSET`]), which it did not
 /// merge with for its colour. Pictures, doors and windows lie millimetres before their wall; a
 /// near door fills more of the view than a wall-sized share.
-fn hung_on_a_wall(kept: &[Kept], (gw, gh): (u32, u32)) -> Vec<bool> {
-    let owner = owners(kept, gw, gh);
+fn hung_on_a_wall(kept: &[Kept], owner: &[usize], grid: (u32, u32)) -> Vec<bool> {
     let cos_gate = HUNG_MAX_ANGLE_DEG.to_radians().cos();
     let coplanar = |a: DVec3, b: DVec3| {
         let (da, db) = (1.0 / a.length(), 1.0 / b.length());
@@ -1259,21 +1262,8 @@ fn hung_on_a_wall(kept: &[Kept], (gw, gh): (u32, u32)) -> Vec<bool> {
     kept.iter()
         .enumerate()
         .map(|(i, k)| {
-            let hosts = |j: usize| {
-                j != usize::MAX && j != i && kept[j].area > k.area && coplanar(k.q, kept[j].q)
-            };
-            k.pixels().any(|(x, y)| {
-                [(1i64, 0i64), (-1, 0), (0, 1), (0, -1)]
-                    .iter()
-                    .any(|&(dx, dy)| {
-                        let (xx, yy) = (i64::from(x) + dx, i64::from(y) + dy);
-                        xx >= 0
-                            && yy >= 0
-                            && xx < i64::from(gw)
-                            && yy < i64::from(gh)
-                            && hosts(owner[(yy as u32 * gw + xx as u32) as usize])
-                    })
-            })
+            outline_owners(k, i, owner, grid)
+                .any(|j| j != usize::MAX && kept[j].area > k.area && coplanar(k.q, kept[j].q))
         })
         .collect()
 }
@@ -1289,6 +1279,24 @@ fn owners(kept: &[Kept], gw: u32, gh: u32) -> Vec<usize> {
     owner
 }
 
+/// The owner (see [`owners`]; `usize::MAX` for none) of each in-grid 4-neighbour of kept plane
+/// `i`'s pixels that plane `i` does not own itself, once per pixel side.
+fn outline_owners<'a>(
+    k: &'a Kept,
+    i: usize,
+    owner: &'a [usize],
+    (gw, gh): (u32, u32),
+) -> impl Iterator<Item = usize> + 'a {
+    k.pixels()
+        .flat_map(|(x, y)| {
+            [(1i64, 0i64), (-1, 0), (0, 1), (0, -1)]
+                .map(|(dx, dy)| (i64::from(x) + dx, i64::from(y) + dy))
+        })
+        .filter(move |&(xx, yy)| xx >= 0 && yy >= 0 && xx < i64::from(gw) && yy < i64::from(gh))
+        .map(move |(xx, yy)| owner[(yy as u32 * gw + xx as u32) as usize])
+        .filter(move |&j| j != i)
+}
+
 /// Moves each plane that lies on or behind the larger plane framing it onto that plane. The frame
 /// is the plane owning the most grid pixels along its outline (image borders aside), at least
 /// [`FRAMED_MIN_OUTLINE`] of them, within [`FRAMED_MAX_ANGLE_DEG`]; "on or behind" is the
@@ -1296,8 +1304,12 @@ fn owners(kept: &[Kept], gw: u32, gh: u32) -> Vec<usize> {
 /// 1 + [`FRAMED_MAX_BEHIND`]. A surface framed by a wall can lie behind it only through an
 /// opening: what the frame surrounds is a door, picture or window on it whose own plane is off.
 /// Seed 7's wooden door was pooled 20–40° off its wall, its depth within 1–4 % of the wall's.
-fn onto_framing_planes(kept: &mut [Kept], (gw, gh): (u32, u32), ray: &impl Fn(u32, u32) -> DVec3) {
-    let owner = owners(kept, gw, gh);
+fn onto_framing_planes(
+    kept: &mut [Kept],
+    owner: &[usize],
+    grid: (u32, u32),
+    ray: &impl Fn(u32, u32) -> DVec3,
+) {
     let cos_gate = FRAMED_MAX_ANGLE_DEG.to_radians().cos();
     let frames: Vec<(usize, DVec3)> = kept
         .iter()
@@ -1305,23 +1317,14 @@ fn onto_framing_planes(kept: &mut [Kept], (gw, gh): (u32, u32), ray: &impl Fn(u3
         .filter_map(|(i, k)| {
             let mut outline = 0usize;
             let mut counts: Vec<(usize, usize)> = Vec::new();
-            for (x, y) in k.pixels() {
-                for (dx, dy) in [(1i64, 0i64), (-1, 0), (0, 1), (0, -1)] {
-                    let (xx, yy) = (i64::from(x) + dx, i64::from(y) + dy);
-                    if xx < 0 || yy < 0 || xx >= i64::from(gw) || yy >= i64::from(gh) {
-                        continue;
-                    }
-                    let j = owner[(yy as u32 * gw + xx as u32) as usize];
-                    if j == i {
-                        continue;
-                    }
-                    outline += 1;
-                    if j != usize::MAX {
-                        match counts.iter_mut().find(|(o, _)| *o == j) {
-                            Some((_, c)) => *c += 1,
-                            None => counts.push((j, 1)),
-                        }
-                    }
+            for j in outline_owners(k, i, owner, grid) {
+                outline += 1;
+                if j == usize::MAX {
+                    continue;
+                }
+                match counts.iter_mut().find(|(o, _)| *o == j) {
+                    Some((_, c)) => *c += 1,
+                    None => counts.push((j, 1)),
                 }
             }
             let (j, count) = counts.into_iter().max_by_key(|&(_, c)| c)?;
@@ -2308,15 +2311,11 @@ mod tests {
         assert_eq!(class(&face(38..39, 30..33)), None);
     }
 
-    /// On a 64×48 grid: a wall 4 m away (columns 0–39) with a door 1.2 cm before it (columns
-    /// 20–29, rows 10–47: 12 % of the grid), a box face 3 m away beside the wall (columns 40–44)
-    /// and a far piece on the wall's plane that touches nothing (columns 50–59). Only the door
-    /// hangs on the wall.
-    #[test]
-    fn a_plane_on_a_larger_adjoining_plane_hangs_on_it() {
-        let region = |cols: std::ops::Range<u32>, rows: std::ops::Range<u32>, depth: f64| Kept {
+    /// A planar kept plane `q` over a block of grid columns and rows of a 64×48 grid, mid-grey.
+    fn block(cols: std::ops::Range<u32>, rows: std::ops::Range<u32>, q: DVec3) -> Kept {
+        Kept {
             planar: true,
-            q: DVec3::new(0.0, 0.0, 1.0 / depth),
+            q,
             held: false,
             contact_normal: None,
             on_floor: false,
@@ -2325,7 +2324,21 @@ mod tests {
             area: cols.len() * rows.len(),
             colour: DVec3::splat(128.0),
             bbox: [cols.start, rows.start, cols.end, rows.end],
-        };
+        }
+    }
+
+    /// The fronto-parallel plane `depth` m ahead (`qᵀX = 1`).
+    fn fronto(depth: f64) -> DVec3 {
+        DVec3::new(0.0, 0.0, 1.0 / depth)
+    }
+
+    /// On a 64×48 grid: a wall 4 m away (columns 0–39) with a door 1.2 cm before it (columns
+    /// 20–29, rows 10–47: 12 % of the grid), a box face 3 m away beside the wall (columns 40–44)
+    /// and a far piece on the wall's plane that touches nothing (columns 50–59). Only the door
+    /// hangs on the wall.
+    #[test]
+    fn a_plane_on_a_larger_adjoining_plane_hangs_on_it() {
+        let region = |cols, rows, depth| block(cols, rows, fronto(depth));
         let mut wall = region(0..40, 0..48, 4.0);
         let door = region(20..30, 10..48, 3.988);
         for (x, y) in door.pixels() {
@@ -2338,7 +2351,11 @@ mod tests {
             region(40..45, 30..40, 3.0),
             region(50..60, 0..10, 4.0),
         ];
-        assert_eq!(hung_on_a_wall(&kept, (64, 48)), [false, true, false, false]);
+        let owner = owners(&kept, 64, 48);
+        assert_eq!(
+            hung_on_a_wall(&kept, &owner, (64, 48)),
+            [false, true, false, false]
+        );
     }
 
     /// On a 64×48 grid, a wall 4 m away framing seven pieces. A door pooled 30° off the wall about
@@ -2350,35 +2367,22 @@ mod tests {
     fn a_plane_framed_by_a_wall_and_on_or_behind_it_moves_onto_the_wall() {
         let k_grid = floor_line_frame().intrinsics.downscaled(4);
         let ray = |x: u32, y: u32| k_grid.ray(f64::from(x), f64::from(y));
-        let fronto = |depth: f64| DVec3::new(0.0, 0.0, 1.0 / depth);
-        let region = |cols: std::ops::Range<u32>, rows: std::ops::Range<u32>, q: DVec3| Kept {
-            planar: true,
-            q,
-            held: false,
-            contact_normal: None,
-            on_floor: false,
-            mask: Raster::from_fn(64, 48, |x, y| cols.contains(&x) && rows.contains(&y)),
-            residual: 0.0,
-            area: cols.len() * rows.len(),
-            colour: DVec3::splat(128.0),
-            bbox: [cols.start, rows.start, cols.end, rows.end],
-        };
         let tilted = {
             let n = DVec3::new(30f64.to_radians().sin(), 0.0, 30f64.to_radians().cos());
             let centre = ray(12, 29) * 4.0;
             n / n.dot(centre)
         };
         let pieces = [
-            region(8..16, 10..48, tilted),
-            region(40..46, 20..30, fronto(4.4)),
-            region(20..26, 20..30, fronto(3.0)),
-            region(30..36, 20..30, fronto(5.2)),
-            region(50..54, 20..30, fronto(4.2)),
-            region(30..36, 35..45, fronto(3.85)),
-            region(20..26, 35..45, fronto(3.7)),
+            block(8..16, 10..48, tilted),
+            block(40..46, 20..30, fronto(4.4)),
+            block(20..26, 20..30, fronto(3.0)),
+            block(30..36, 20..30, fronto(5.2)),
+            block(50..54, 20..30, fronto(4.2)),
+            block(30..36, 35..45, fronto(3.85)),
+            block(20..26, 35..45, fronto(3.7)),
         ];
         let hole = |x: u32, y: u32| (48..60).contains(&x) && (18..32).contains(&y);
-        let mut wall = region(0..64, 0..48, fronto(4.0));
+        let mut wall = block(0..64, 0..48, fronto(4.0));
         for (x, y) in wall.pixels().collect::<Vec<_>>() {
             if hole(x, y) || pieces.iter().any(|p| *p.mask.get(x, y)) {
                 *wall.mask.get_mut(x, y) = false;
@@ -2387,7 +2391,8 @@ mod tests {
         }
         let pooled: Vec<DVec3> = pieces.iter().map(|p| p.q).collect();
         let mut kept: Vec<Kept> = std::iter::once(wall).chain(pieces).collect();
-        onto_framing_planes(&mut kept, (64, 48), &ray);
+        let owner = owners(&kept, 64, 48);
+        onto_framing_planes(&mut kept, &owner, (64, 48), &ray);
         assert_eq!(kept[0].q, fronto(4.0));
         let moved: Vec<bool> = kept[1..].iter().map(|k| k.q == fronto(4.0)).collect();
         assert_eq!(moved, [true, true, false, false, false, true, false]);
@@ -2493,12 +2498,11 @@ mod tests {
         assert_eq!(PlaneFit::EMPTY.footprint_width(), 0.0);
     }
 
-    /// A striped wall 4 m ahead, one detector region per stripe (2 of 160 grid columns). Each
-    /// stripe's inverse depths lean 50° about the vertical, one way and the other in turn (a
-    /// wallpaper's aliased MVS depth), so neighbouring stripes' pooled normals are 100° apart, over
-    /// the 45° merge gate; their depths lie within
-    /// 0.4 % of the wall. Stripes 19 colour levels apart merge into one wall; 45 apart (still
-    /// under `merge_colour`) they stay apart.
+    /// A striped wall 4 m ahead, one detector region per stripe (2 of 160 grid columns), alternate
+    /// stripes tinted by `colour_step` in red and half of it the other way in green. Each stripe's
+    /// inverse depths lean 50° about the vertical, one way and the other in turn (a wallpaper's
+    /// aliased MVS depth), so neighbouring stripes' pooled normals are 100° apart, over the 45°
+    /// merge gate; their depths lie within 0.4 % of the wall.
     fn striped_wall(colour_step: u8) -> Reconstruction {
         let k = Intrinsics::new(577.0, 577.0, 319.5, 239.5, 640, 480).unwrap();
         let (gw, gh) = (160u32, 120u32);
@@ -2540,6 +2544,8 @@ mod tests {
         reconstruct(&frame, &det, &mvs, &ReconstructConfig::default())
     }
 
+    /// Stripes 21 colour levels apart (a step of 19) merge into one wall; 45 apart (a step of 40,
+    /// still under `merge_colour`) they stay apart.
     #[test]
     fn thin_stripes_of_one_wall_merge_across_their_noisy_normals() {
         let rec = striped_wall(19);
