@@ -1303,7 +1303,8 @@ fn outline_owners<'a>(
 /// median ratio of the two planes' depths over its pixels, from 1 − [`FRAMED_MAX_BEFORE`] to
 /// 1 + [`FRAMED_MAX_BEHIND`]. A surface framed by a wall can lie behind it only through an
 /// opening: what the frame surrounds is a door, picture or window on it whose own plane is off.
-/// Seed 7's wooden door was pooled 20–40° off its wall, its depth within 1–4 % of the wall's.
+/// In traced frames seed 7's wooden door was pooled 14–66° off its wall, its median depth within
+/// 1–4 % of the wall's where the rule measured it.
 fn onto_framing_planes(
     kept: &mut [Kept],
     owner: &[usize],
