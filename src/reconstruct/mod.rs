@@ -209,8 +209,9 @@ const THIN_MERGE_COLOUR: f64 = 30.0;
 /// union (median 0.019); on seed 7 10–45 levels and 0.018–0.046 (median 0.034).
 const THIN_MERGE_DEPTH_FRACTION: f32 = 0.5;
 /// … and where both sides are upright within this many degrees (they differ in azimuth only, as a
-/// stripe's noisy normal does). A thin floor strip along a wall's foot lies on the wall's plane by
-/// the contact line's own depth, and merging it confirmed a false plane on seed 3's map.
+/// stripe's noisy normal does). Without this condition seed 3's map confirmed a false upright
+/// plane at floor height (precision 0.75 → 0.60), presumably a thin floor strip along a wall's
+/// foot, which lies on the wall's plane at their contact line (not traced).
 const THIN_MERGE_MAX_TILT: f64 = 20.0;
 /// A region is taken for a ceiling only where this fraction of its pixels look above the horizon.
 const CEILING_MIN_UPWARD: f64 = 0.9;
