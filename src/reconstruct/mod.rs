@@ -887,8 +887,8 @@ fn reconstruct_with_up(
     if let (Some(up), Some(cam_h), Some(stream_h)) =
         (up_cam, camera_height, stream_height.filter(|h| *h > 0.0))
     {
-        // A region that fits no plane of its own, or only a slanted one, but whose pixels mostly
-        // lie on the stream's floor is floor: the pooled plane of a floor region holding a few
+        // A region that fits no plane of its own, or only a slanted or near-level one, but whose
+        // pixels mostly lie on the stream's floor is floor: the pooled plane of a floor region holding a few
         // table-leg or clutter pixels is pulled off level, and then no wall beside it had a floor
         // to stand on. The slanted case: a tiled floor under a table in the seed-3 room (frame
         // 210) pooled to a plane 41.5° off level with a residual of 0.051, just planar. With it,
@@ -900,7 +900,24 @@ fn reconstruct_with_up(
                 t >= contact::UPRIGHT_DEG.to_radians() && t < (90.0 - LEVEL_DEG).to_radians()
             })
         };
-        for k in kept.iter_mut().filter(|k| !k.planar || slanted(k.q)) {
+        // The near-level case: a floor region whose pixels refused the gravity snap keeps its
+        // frame's MVS tilt (seed-5 frames 270–293: 5–8° off level, 0.3 m of error at the far
+        // edge), and one held level at floor height keeps its frame's height, 1–4 cm off where
+        // the stream's is fused. Full sequences: stitched AbsRel 0.0476 → 0.0464 (seed 5 0.0248
+        // → 0.0226, seed 7 0.0381 → 0.0372), AP@0.2 m 0.557 → 0.557 (seed 7 0.493 → 0.495,
+        // seed 3 0.572 → 0.569); HoloLens sample 0.0833 → 0.0815.
+        let near_level_floor = |q: DVec3| {
+            let level_held = q
+                .try_normalize()
+                .is_some_and(|n| n.dot(up).abs() > 1.0 - 1e-9);
+            tilt(q, up).is_some_and(|t| t >= (90.0 - LEVEL_DEG).to_radians())
+                && (!level_held
+                    || horizontal_below(q).is_some_and(|d| (d - stream_h).abs() < FLOOR_HEIGHT_M))
+        };
+        for k in kept
+            .iter_mut()
+            .filter(|k| !k.planar || slanted(k.q) || near_level_floor(k.q))
+        {
             let mut residuals = Residuals::default();
             let mut total = 0usize;
             for (x, y) in k.pixels() {
@@ -2849,6 +2866,35 @@ mod tests {
         assert_eq!(rec.planes[0].class, PlaneClass::Floor);
         let q = -rec.planes[0].plane.p;
         assert!((q - floor.as_dvec3()).length() < 1e-6, "{q:?}");
+    }
+
+    /// A floor region (rows 36–47, the floor 1.9–3.7 m away) whose MVS planes are exact but for
+    /// a plane 4° off level (through the floor 2.6 m ahead) or a level one 5 cm high: alone it
+    /// keeps them (the tilt refuses the gravity snap); in a stream that has seen the floor it
+    /// takes the stream's floor.
+    #[test]
+    fn a_floor_region_tilted_or_held_level_off_height_takes_the_floor_the_stream_has_seen() {
+        let frame = floor_line_frame();
+        let floor = DVec3::new(0.0, 1.0 / 1.5, 0.0);
+        let a = 4f64.to_radians();
+        let tilted = DVec3::new(0.0, a.cos(), a.sin()) / (1.5 * a.cos() + 2.6 * a.sin());
+        let high = DVec3::new(0.0, 1.0 / 1.45, 0.0);
+        let det = row_bands(std::slice::from_ref(&(36..48)));
+        for (q, off_level_deg) in [(tilted, 4.0), (high, 0.0)] {
+            let (mut stream, config) = stream_that_has_seen_the_floor();
+            let mvs = floor_line_mvs(&frame, |_, _| q.as_vec3());
+            let alone = reconstruct(&frame, &det, &mvs, &config);
+            assert_eq!(alone.planes.len(), 1);
+            let own = -alone.planes[0].plane.p;
+            let angle = own.angle_between(floor).to_degrees();
+            assert!((angle - off_level_deg).abs() < 0.1, "{angle}° off level");
+            assert!((own - floor).length() > 0.01, "alone: {own:?}");
+            let rec = stream.reconstruct(&frame, &det, &mvs);
+            assert_eq!(rec.planes.len(), 1);
+            assert_eq!(rec.planes[0].class, PlaneClass::Floor);
+            let q = -rec.planes[0].plane.p;
+            assert!((q - floor).length() < 1e-6, "{q:?}");
+        }
     }
 
     /// A wall 3 m ahead (grid columns 24–39, ±0.75 m) whose MVS planes are exact but turned 30° in
