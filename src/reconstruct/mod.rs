@@ -901,8 +901,8 @@ fn reconstruct_with_up(
             })
         };
         // The near-level case: a floor region whose pixels refused the gravity snap keeps its
-        // frame's MVS tilt (seed-5 frames 270–293: tilted in 17 of 24, 5–8° off level in the four
-        // traced, mean floor depth error 0.10–0.19 m against 0.02–0.04 m in the level ones), and
+        // frame's MVS tilt (seed-5 frames 270–293: tilted 5–10° off level in 17 of the 24, mean
+        // floor depth error 0.10–0.19 m there against 0.02–0.04 m in the level ones), and
         // one held level at floor height keeps its frame's height, 1–4 cm off where the stream's
         // is fused. Full sequences: stitched AbsRel 0.0476 → 0.0464 (seed 5 0.0248
         // → 0.0226, seed 7 0.0381 → 0.0372), AP@0.2 m 0.557 → 0.557 (seed 7 0.493 → 0.495,
