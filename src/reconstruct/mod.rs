@@ -887,38 +887,32 @@ fn reconstruct_with_up(
     if let (Some(up), Some(cam_h), Some(stream_h)) =
         (up_cam, camera_height, stream_height.filter(|h| *h > 0.0))
     {
-        // A region that fits no plane of its own, or only a slanted or near-level one, but whose
-        // pixels mostly lie on the stream's floor is floor: the pooled plane of a floor region holding a few
-        // table-leg or clutter pixels is pulled off level, and then no wall beside it had a floor
-        // to stand on. The slanted case: a tiled floor under a table in the seed-3 room (frame
-        // 210) pooled to a plane 41.5° off level with a residual of 0.051, just planar. With it,
-        // full sequences AP 0.623 → 0.626, AP@0.2 m 0.527 → 0.533, stitched AbsRel 0.0558 →
-        // 0.0539 (seed 3 0.0875 → 0.0811); HoloLens sample 0.0837 → 0.0832.
+        // A region that fits no plane of its own, or only one that is not upright, but whose
+        // pixels mostly lie on the stream's floor is floor.
+        // - Slanted: the pooled plane of a floor region holding a few table-leg or clutter pixels
+        //   is pulled off level, and then no wall beside it had a floor to stand on; a tiled floor
+        //   under a table in the seed-3 room (frame 210) pooled to a plane 41.5° off level with a
+        //   residual of 0.051, just planar. With it, full sequences AP 0.623 → 0.626, AP@0.2 m
+        //   0.527 → 0.533, stitched AbsRel 0.0558 → 0.0539 (seed 3 0.0875 → 0.0811); HoloLens
+        //   sample 0.0837 → 0.0832.
+        // - Near level: a floor region whose pixels refused the gravity snap keeps its frame's
+        //   MVS tilt (seed-5 frames 270–293: 5–10° off level in 17 of the 24, mean floor depth
+        //   error 0.10–0.19 m there against 0.02–0.04 m in the level ones), and one held level
+        //   at floor height keeps its frame's height (0.7–4.4 cm high in frames 265–269) where
+        //   the stream's is fused. Full sequences: stitched AbsRel 0.0476 → 0.0464 (seed 5
+        //   0.0248 → 0.0226, seed 7 0.0381 → 0.0372), AP@0.2 m 0.557 → 0.557 (seed 7 0.493 →
+        //   0.495, seed 3 0.572 → 0.569); HoloLens sample 0.0833 → 0.0815.
         let stream_floor_q = -up / stream_h;
-        let slanted = |q: DVec3| {
+        let may_be_floor = |q: DVec3| {
             tilt(q, up).is_some_and(|t| {
-                t >= contact::UPRIGHT_DEG.to_radians() && t < (90.0 - LEVEL_DEG).to_radians()
+                let held_level = t.sin() > 1.0 - 1e-9;
+                t >= contact::UPRIGHT_DEG.to_radians()
+                    && (!held_level
+                        || horizontal_below(q)
+                            .is_some_and(|d| (d - stream_h).abs() < FLOOR_HEIGHT_M))
             })
         };
-        // The near-level case: a floor region whose pixels refused the gravity snap keeps its
-        // frame's MVS tilt (seed-5 frames 270–293: tilted 5–10° off level in 17 of the 24, mean
-        // floor depth error 0.10–0.19 m there against 0.02–0.04 m in the level ones), and
-        // one held level at floor height keeps its frame's height, 1–4 cm off where the stream's
-        // is fused. Full sequences: stitched AbsRel 0.0476 → 0.0464 (seed 5 0.0248
-        // → 0.0226, seed 7 0.0381 → 0.0372), AP@0.2 m 0.557 → 0.557 (seed 7 0.493 → 0.495,
-        // seed 3 0.572 → 0.569); HoloLens sample 0.0833 → 0.0815.
-        let near_level_floor = |q: DVec3| {
-            let level_held = q
-                .try_normalize()
-                .is_some_and(|n| n.dot(up).abs() > 1.0 - 1e-9);
-            tilt(q, up).is_some_and(|t| t >= (90.0 - LEVEL_DEG).to_radians())
-                && (!level_held
-                    || horizontal_below(q).is_some_and(|d| (d - stream_h).abs() < FLOOR_HEIGHT_M))
-        };
-        for k in kept
-            .iter_mut()
-            .filter(|k| !k.planar || slanted(k.q) || near_level_floor(k.q))
-        {
+        for k in kept.iter_mut().filter(|k| !k.planar || may_be_floor(k.q)) {
             let mut residuals = Residuals::default();
             let mut total = 0usize;
             for (x, y) in k.pixels() {
