@@ -4,7 +4,8 @@
 //! at a sofa from close by, its seat is the lowest surface and was classed as floor, the surfaces
 //! above it shifted down a class with it. The estimator keeps the heights (along the world up) of
 //! each frame's lowest surface in 5 cm bins weighted by their image area, and takes the floor to
-//! be the lowest bin that holds at least half the weight of the heaviest: a seat is seen above a
+//! be the lowest bin that holds at least half the weight of the heaviest (moved up to where the
+//! weight of it and its neighbours peaks, so as to hold the whole cluster): a seat is seen above a
 //! floor that other frames saw lower, and the frames' wrong low planes (a far floor whose MVS depth
 //! ran long, 0.1–0.7 m below the floor and at up to 19 % of the view on the seed-7 room) scatter over
 //! many heights, each weighing far less than the floor.
@@ -56,7 +57,10 @@ impl FloorEstimator {
     }
 
     /// The floor's height along `up`: the weighted mean height of the lowest bin that, with its
-    /// neighbours, holds [`MIN_SUPPORT`] and [`RELATIVE_SUPPORT`] of the heaviest such window.
+    /// neighbours, holds [`MIN_SUPPORT`] and [`RELATIVE_SUPPORT`] of the heaviest such window,
+    /// moved up to where the window's weight stops growing. Without the move, heights clustered on
+    /// a bin edge gave the window below the cluster, the mean of its lower half alone (the seed-5
+    /// room's floor dropped from 0.3 to 1.6 cm low at frame 175 as that half grew heavy enough).
     /// `None` before enough was seen or for another `up`.
     pub fn floor(&self, up: DVec3) -> Option<f64> {
         if self.up.is_none_or(|u| u.dot(up) < SAME_UP_COS) {
@@ -69,11 +73,12 @@ impl FloorEstimator {
         };
         let heaviest = self.bins.keys().map(|&b| window(b).0).fold(0.0, f64::max);
         let needed = MIN_SUPPORT.max(RELATIVE_SUPPORT * heaviest);
-        self.bins
-            .keys()
-            .map(|&b| window(b))
-            .find(|&(w, _)| w >= needed)
-            .map(|(w, h)| h / w)
+        let mut bin = *self.bins.keys().find(|&&b| window(b).0 >= needed)?;
+        while window(bin + 1).0 > window(bin).0 {
+            bin += 1;
+        }
+        let (w, h) = window(bin);
+        Some(h / w)
     }
 }
 
@@ -118,5 +123,27 @@ mod tests {
         e.observe(DVec3::Y, f64::NAN, 0.6);
         e.observe(DVec3::Y, 0.0, f64::INFINITY);
         assert!((e.floor(DVec3::Y).unwrap() - 1.0).abs() < 1e-12);
+    }
+
+    /// Floor heights 1 cm either side of a bin edge (3.0 of weight each side) and a tail of five
+    /// frames at −6 cm (0.5): the lowest window holding half the heaviest (bins −3 to −1, 3.5 of
+    /// 6.5) holds the tail and the lower side alone, at −1.7 cm. The floor is the window above it,
+    /// which holds all three bins, at −0.46 cm.
+    #[test]
+    fn a_floor_on_a_bin_edge_takes_both_sides() {
+        let mut e = FloorEstimator::new();
+        for _ in 0..30 {
+            e.observe(DVec3::Z, -0.01, 0.1);
+            e.observe(DVec3::Z, 0.01, 0.1);
+        }
+        for _ in 0..5 {
+            e.observe(DVec3::Z, -0.06, 0.1);
+        }
+        let expected = (3.0 * -0.01 + 3.0 * 0.01 + 0.5 * -0.06) / 6.5;
+        let floor = e.floor(DVec3::Z);
+        assert!(
+            floor.is_some_and(|f| (f - expected).abs() < 1e-9),
+            "{floor:?}"
+        );
     }
 }

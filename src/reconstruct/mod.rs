@@ -339,8 +339,13 @@ fn relative_residual(q: DVec3, r: DVec3, s: f64) -> Option<f64> {
     (s_plane > 0.0 && s.is_finite()).then(|| ((s - s_plane) / s_plane).abs())
 }
 
-/// The camera's height above a level region from its own reliable MVS points, each weighted by
-/// depth⁻³ as in the map: the near floor fixes the height best. `None` without such points.
+/// The camera's height above a level region from its own reliable MVS points: their weighted
+/// median height, each weighted by depth⁻² (the inverse variance of a point's height where the MVS
+/// error is constant in inverse depth), the near floor fixing the height best. The depth of the
+/// weight is the pooled plane's at the pixel, not the point's own: a point matched too near would
+/// weigh more and read the floor higher (with its own depth⁻³ the frames' floors of the seed-7 room
+/// were 0.7 cm high at the median, 0.0 cm with this; `planemvs eval --stage final`, full sequence).
+/// `None` without such points.
 fn near_height(
     k: &Kept,
     up_cam: DVec3,
@@ -359,8 +364,11 @@ fn near_height(
             if !(s.is_finite() && s > 0.0) {
                 continue;
             }
-            let point = r / s;
-            samples.push((-up_cam.dot(point), s.powi(3)));
+            let pooled_s = k.q.dot(r);
+            if pooled_s <= 0.0 {
+                continue;
+            }
+            samples.push((-up_cam.dot(r / s), pooled_s.powi(2)));
         }
     }
     weighted_median(samples)
@@ -2087,6 +2095,24 @@ mod tests {
         );
         assert_eq!(weighted_median(vec![(1.0, 0.0)]), None);
         assert_eq!(weighted_median(Vec::new()), None);
+    }
+
+    /// A level floor 1.5 m below the camera whose MVS inverse depths are, pixel by pixel, 20 % too
+    /// high, right and 20 % too low (points 1.25, 1.5 and 1.8 m below): weighted by the pooled
+    /// plane's depth, a third of the weight reads each, and the height is the middle one. Weighted
+    /// by each point's own depth⁻³, the too-near third would hold 52 % of it and read 1.25 m.
+    #[test]
+    fn the_near_floor_height_weighs_points_by_the_pooled_depth_not_their_own() {
+        let k = blank_wall_intrinsics();
+        let floor_q = DVec3::new(0.0, 1.0 / 1.5, 0.0);
+        let floor = block(0..63, 30..48, floor_q);
+        let error = |x: u32| [1.2, 1.0, 1.0 / 1.2][(x % 3) as usize];
+        let q_at = |x: u32, _y: u32| (floor_q * error(x)).as_vec3();
+        let ray = |x: u32, y: u32| k.ray(f64::from(x), f64::from(y));
+        let height = near_height(&floor, DVec3::new(0.0, -1.0, 0.0), &q_at, &ray, &|_, _| {
+            true
+        });
+        assert!(height.is_some_and(|h| (h - 1.5).abs() < 1e-6), "{height:?}");
     }
 
     /// The floor of [`level_surface`] whose two far rows (grid rows 7–8, 15 and 9 m away) are
