@@ -134,7 +134,7 @@ pub struct FusionConfig {
     /// unconstrained fit by several degrees). 0 turns it off.
     pub gravity_snap_deg: f64,
     /// An upright plane whose normal lies within this many degrees of one of the map's dominant
-    /// wall directions (the "Manhattan" frame: the weighted circular mean of the confirmed upright
+    /// wall directions (the "Manhattan" frame: the weighted median of the confirmed upright
     /// planes' azimuths modulo 90°) is fitted with its normal held to it. The azimuth of a far
     /// wall is what one frame's depth errors spoil most, and indoor walls mostly meet at right
     /// angles. Needs the world up and `gravity_snap_deg` > 0 (only planes held upright vote or
@@ -1212,7 +1212,9 @@ impl PlaneMap {
     }
 
     /// The Manhattan axis of the [`MANHATTAN_MAX_PLANES`] heaviest confirmed planes (so its cost,
-    /// one eigen-decomposition per plane, stays bounded as the map grows). They vote with their
+    /// one eigen-decomposition per plane, stays bounded as the map grows): their weighted median
+    /// azimuth ([`manhattan::median_axis`]; their mean was 0.70° off on the seed-1 room, which
+    /// reconstruction gives no wall directions, the median 0.17°). They vote with their
     /// normals fitted without the Manhattan hold: a held normal would vote for the frame it was
     /// held to, and a wrong first estimate would never move.
     fn estimate_manhattan(&self) -> Option<DVec3> {
@@ -1227,7 +1229,7 @@ impl PlaneMap {
             heaviest.truncate(MANHATTAN_MAX_PLANES);
         }
         let gravity = self.config.gravity_snap_deg.to_radians();
-        manhattan::dominant_axis(
+        manhattan::median_axis(
             up,
             heaviest.iter().filter_map(|p| {
                 let (fit, _) = p.moments.fit(p.plane.normal, Some((up, gravity)), None)?;

@@ -56,6 +56,35 @@ pub fn dominant_axis(up: DVec3, planes: impl Iterator<Item = (DVec3, f64)>) -> O
     Some(a * theta.cos() + b * theta.sin())
 }
 
+/// The wall direction of upright planes `(normal, weight)` around `up` as their weighted median
+/// azimuth (modulo 90°) over those within [`INLIER_DEG`] of [`dominant_axis`]: a few light planes
+/// several degrees off move a mean but not the median, which the heaviest, best-seen walls decide.
+/// `None` where [`dominant_axis`] is.
+pub fn median_axis(up: DVec3, planes: impl Iterator<Item = (DVec3, f64)>) -> Option<DVec3> {
+    let planes: Vec<(DVec3, f64)> = planes.collect();
+    let axis = dominant_axis(up, planes.iter().copied())?;
+    let side = up.cross(axis);
+    // Each upright plane's azimuth from the axis, taken modulo 90° into (−45°, 45°].
+    let quarter = std::f64::consts::FRAC_PI_2;
+    let mut offsets: Vec<(f64, f64)> = planes
+        .iter()
+        .filter(|(n, w)| n.dot(up).abs() <= 1e-6 && *w > 0.0)
+        .map(|(n, w)| {
+            let theta = n.dot(side).atan2(n.dot(axis));
+            (theta - quarter * (theta / quarter).round(), *w)
+        })
+        .filter(|(d, _)| d.abs() < INLIER_DEG.to_radians())
+        .collect();
+    offsets.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let total: f64 = offsets.iter().map(|(_, w)| w).sum();
+    let mut acc = 0.0;
+    let median = offsets.iter().find_map(|&(d, w)| {
+        acc += w;
+        (acc >= 0.5 * total).then_some(d)
+    })?;
+    Some(axis * median.cos() + side * median.sin())
+}
+
 /// Azimuth bins of the streaming estimate, over 90°.
 const BINS: usize = 90;
 /// The estimate needs this much vote weight in all (ten planes at reconstruction's vote weight).
@@ -179,6 +208,27 @@ mod tests {
             None
         );
         assert_eq!(dominant_axis(DVec3::Z, [(DVec3::Z, 1.0)].into_iter()), None);
+    }
+
+    /// The seed-1 map's four upright planes (azimuths and weights as traced at its frame 288,
+    /// weights in units of 10⁵): their weighted mean is 0.70° off the room, their median the
+    /// heaviest wall's 0.17°.
+    #[test]
+    fn the_median_wall_direction_is_the_heaviest_walls_not_the_mean() {
+        let planes = [
+            (90.172, 2.016),
+            (1.165, 0.875),
+            (5.451, 0.151),
+            (83.819, 0.007),
+        ];
+        let votes = || planes.iter().map(|&(d, w)| (azimuth(d), w));
+        let mean = dominant_axis(DVec3::Z, votes()).unwrap();
+        assert!((degrees_off_frame(mean, 0.0) - 0.70).abs() < 0.01);
+        let median = median_axis(DVec3::Z, votes()).unwrap();
+        let off = degrees_off_frame(median, 0.172);
+        assert!(off < 1e-5, "{median} is {off}° from the 0.172° frame");
+        assert!(median.z.abs() < 1e-12);
+        assert_eq!(median_axis(DVec3::Z, [(DVec3::Z, 1.0)].into_iter()), None);
     }
 
     #[test]
