@@ -343,9 +343,9 @@ fn relative_residual(q: DVec3, r: DVec3, s: f64) -> Option<f64> {
 /// median height, each weighted by depth⁻² (the inverse variance of a point's height where the MVS
 /// error is constant in inverse depth), the near floor fixing the height best. The depth of the
 /// weight is the pooled plane's at the pixel, not the point's own: a point matched too near would
-/// weigh more and read the floor higher (with its own depth⁻³ the frames' floors of the seed-7 room
-/// were 0.7 cm high at the median, 0.0 cm with this; `planemvs eval --stage final`, full sequence).
-/// `None` without such points.
+/// weigh more and read the floor higher (with its own depth⁻³ the frames' floors of the seed-7
+/// room were 0.7 cm high at the median, 0.1 cm low with this; `planemvs eval --stage final`, full
+/// sequence). `None` without such points.
 fn near_height(
     k: &Kept,
     up_cam: DVec3,
