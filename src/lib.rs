@@ -17,6 +17,7 @@ pub mod pipeline;
 pub mod raster;
 pub mod reconstruct;
 pub mod select;
+mod stats;
 pub mod synth;
 pub mod transport;
 #[cfg(feature = "rerun")]

@@ -609,12 +609,8 @@ pub fn evaluate_map(gt: &MapGroundTruth, map: &PlaneMap) -> MapReport {
                     .iter()
                     .filter(|(d, _)| *d < MATCH_OFFSET_M)
                     .count(),
-                median_offset_m: crate::reconstruct::median(
-                    g.sightings.iter().map(|s| s.0).collect(),
-                ),
-                median_angle_deg: crate::reconstruct::median(
-                    g.sightings.iter().map(|s| s.1).collect(),
-                ),
+                median_offset_m: crate::stats::median(g.sightings.iter().map(|s| s.0).collect()),
+                median_angle_deg: crate::stats::median(g.sightings.iter().map(|s| s.1).collect()),
             },
         });
         if let (true, Some((b, _))) = (in_recall, best) {

@@ -60,7 +60,8 @@ impl FloorEstimator {
     /// neighbours, holds [`MIN_SUPPORT`] and [`RELATIVE_SUPPORT`] of the heaviest such window,
     /// moved up to where the window's weight stops growing. Without the move, heights clustered on
     /// a bin edge gave the window below the cluster, the mean of its lower half alone (the seed-5
-    /// room's floor dropped from 0.3 to 1.6 cm low at frame 175 as that half grew heavy enough).
+    /// room's floor dropped from 0.2 to 1.3 cm low between frames 159 and 164, 1.6 cm by frame
+    /// 179, as that half grew heavy enough).
     /// `None` before enough was seen or for another `up`.
     pub fn floor(&self, up: DVec3) -> Option<f64> {
         if self.up.is_none_or(|u| u.dot(up) < SAME_UP_COS) {

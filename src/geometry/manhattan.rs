@@ -66,7 +66,7 @@ pub fn median_axis(up: DVec3, planes: impl Iterator<Item = (DVec3, f64)>) -> Opt
     let side = up.cross(axis);
     // Each upright plane's azimuth from the axis, taken modulo 90° into (−45°, 45°].
     let quarter = std::f64::consts::FRAC_PI_2;
-    let mut offsets: Vec<(f64, f64)> = planes
+    let offsets: Vec<(f64, f64)> = planes
         .iter()
         .filter(|(n, w)| n.dot(up).abs() <= 1e-6 && *w > 0.0)
         .map(|(n, w)| {
@@ -75,13 +75,7 @@ pub fn median_axis(up: DVec3, planes: impl Iterator<Item = (DVec3, f64)>) -> Opt
         })
         .filter(|(d, _)| d.abs() < INLIER_DEG.to_radians())
         .collect();
-    offsets.sort_by(|a, b| a.0.total_cmp(&b.0));
-    let total: f64 = offsets.iter().map(|(_, w)| w).sum();
-    let mut acc = 0.0;
-    let median = offsets.iter().find_map(|&(d, w)| {
-        acc += w;
-        (acc >= 0.5 * total).then_some(d)
-    })?;
+    let median = crate::stats::weighted_median(offsets)?;
     Some(axis * median.cos() + side * median.sin())
 }
 

@@ -36,6 +36,7 @@ use crate::geometry::{
 };
 use crate::mvs::MvsOutput;
 use crate::raster::{DepthMap, Raster};
+use crate::stats::{median, weighted_median};
 use glam::{DVec3, Vec3};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -372,26 +373,6 @@ fn near_height(
         }
     }
     weighted_median(samples)
-}
-
-/// The weighted median of `(value, weight)` pairs, `None` without a positive, finite total weight.
-fn weighted_median(mut samples: Vec<(f64, f64)>) -> Option<f64> {
-    samples.sort_by(|a, b| a.0.total_cmp(&b.0));
-    let total: f64 = samples.iter().map(|s| s.1).sum();
-    if total <= 0.0 || !total.is_finite() {
-        return None;
-    }
-    let mut acc = 0.0;
-    samples.into_iter().find_map(|(v, w)| {
-        acc += w;
-        (acc >= 0.5 * total).then_some(v)
-    })
-}
-
-/// The median of `values` (the upper one of an even count), `None` without any.
-pub(crate) fn median(mut values: Vec<f64>) -> Option<f64> {
-    let mid = values.len() / 2;
-    (!values.is_empty()).then(|| *values.select_nth_unstable_by(mid, f64::total_cmp).1)
 }
 
 struct Candidate {
@@ -2081,20 +2062,6 @@ mod tests {
             assert_eq!(rec.planes[0].class, PlaneClass::Floor);
         }
         (stream, config)
-    }
-
-    #[test]
-    fn the_weighted_median_is_where_half_the_weight_is_reached() {
-        assert_eq!(
-            weighted_median(vec![(10.0, 5.0), (1.0, 1.0), (2.0, 1.0)]),
-            Some(10.0)
-        );
-        assert_eq!(
-            weighted_median(vec![(3.0, 2.0), (1.0, 1.0), (2.0, 1.0)]),
-            Some(2.0)
-        );
-        assert_eq!(weighted_median(vec![(1.0, 0.0)]), None);
-        assert_eq!(weighted_median(Vec::new()), None);
     }
 
     /// A level floor 1.5 m below the camera whose MVS inverse depths are, pixel by pixel, 20 % too
