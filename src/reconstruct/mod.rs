@@ -873,9 +873,12 @@ fn reconstruct_with_up(
 
     // Upright planes standing on the floor take its plane where they meet it (`contact`), the
     // floor being the stream's: fused over many frames, where a frame's own can be 10 % off.
-    if let (Some(up), Some(cam_h), Some(stream_h)) =
-        (up_cam, camera_height, stream_height.filter(|h| *h > 0.0))
-    {
+    if let (Some(up), Some(cam_h), Some(stream_h)) = (
+        up_cam,
+        camera_height,
+        stream_height.or(own_height).filter(|h| *h > 0.0),
+    ) {
+        let floor_of_stream = stream_height.is_some();
         // A region that fits no plane of its own, or only one that is not upright, but whose
         // pixels mostly lie on the stream's floor is floor.
         // - Slanted: the pooled plane of a floor region holding a few table-leg or clutter pixels
@@ -901,7 +904,10 @@ fn reconstruct_with_up(
                             .is_some_and(|d| (d - stream_h).abs() < FLOOR_HEIGHT_M))
             })
         };
-        for k in kept.iter_mut().filter(|k| !k.planar || may_be_floor(k.q)) {
+        for k in kept
+            .iter_mut()
+            .filter(|k| floor_of_stream && (!k.planar || may_be_floor(k.q)))
+        {
             let mut residuals = Residuals::default();
             let mut total = 0usize;
             for (x, y) in k.pixels() {
@@ -943,9 +949,23 @@ fn reconstruct_with_up(
             let line_n = line.normalize_or_zero();
             let held_n = manhattan_cam
                 .and_then(|axis| manhattan::nearest_axis(line_n, up, axis, manhattan_snap));
-            let q = match held_n {
-                Some(m) => m / contact::median_along(m, points).filter(|d| *d > 0.0)?,
-                None => line,
+            let q = if floor_of_stream {
+                match held_n {
+                    Some(m) => m / contact::median_along(m, points).filter(|d| *d > 0.0)?,
+                    None => line,
+                }
+            } else {
+                let n = held_n.unwrap_or(line_n);
+                let mut along = Vec::new();
+                for y in bbox[1]..bbox[3] {
+                    for x in bbox[0]..bbox[2] {
+                        let (r, s) = (ray(x, y), f64::from(q_at(x, y).dot(ray(x, y).as_vec3())));
+                        if *mask.get(x, y) && reliable_at(x, y) && s > 0.0 {
+                            along.push(n.dot(r) / s);
+                        }
+                    }
+                }
+                n / median(along).filter(|d| *d > 0.0)?
             };
             let mut residuals = Residuals::default();
             for y in bbox[1]..bbox[3] {
@@ -993,6 +1013,9 @@ fn reconstruct_with_up(
                 settle_on_line(line, &contacts, &k.mask, k.bbox, max_residual)
                     .map(|(q, held, line_n, _)| (q, held, line_n))
             };
+            if !upright && !floor_of_stream {
+                continue;
+            }
             if !upright {
                 // A slanted or non-planar region standing on the floor: plane MVS failed on it (a
                 // blank or far wall), and the line it stands on gives its plane.
@@ -1029,6 +1052,9 @@ fn reconstruct_with_up(
                     continue;
                 }
             }
+            if !floor_of_stream {
+                continue;
+            }
             let refit = contact::refit_on_floor(k.q, up, &contacts);
             // An upright plane off the wall directions whose contact line turns it further than a
             // refit may: plane MVS turned its azimuth (seed-5 far walls 30–35° off).
@@ -1057,7 +1083,10 @@ fn reconstruct_with_up(
         // An upright plane rises from the floor: one whose pixels meet it mostly below the floor
         // (a strip of floor given an upright plane) is no surface.
         let upright = |q: DVec3| tilt(q, up).is_some_and(|t| t < contact::UPRIGHT_DEG.to_radians());
-        for k in kept.iter_mut().filter(|k| k.planar && upright(k.q)) {
+        for k in kept
+            .iter_mut()
+            .filter(|k| floor_of_stream && k.planar && upright(k.q))
+        {
             let heights = k.points_on_plane(&ray).map(|p| up.dot(p) + stream_h);
             if median(heights.collect()).is_none_or(|h| h < UPRIGHT_MIN_HEIGHT_M) {
                 k.planar = false;
@@ -2594,11 +2623,8 @@ mod tests {
     /// Two blank walls of one colour meeting in a corner, one region: a back wall z = 4 and a side
     /// wall x = 1.1 (camera frame; the corner's vertical at grid column 39.75). Only a band of
     /// columns 38–40 by the corner is matched, so the region pools to one upright plane between
-    /// the walls (x + z = 5.1) that its matched pixels fit. It stands on the two floor lines and
-    /// is cut into its two walls.
-    #[test]
-    fn an_upright_plane_standing_on_a_corner_is_cut_into_its_two_walls() {
-        let (mut stream, _) = stream_that_has_seen_the_floor();
+    /// the walls (x + z = 5.1) that its matched pixels fit.
+    fn corner_of_blank_walls() -> (PosedFrame, Detections, MvsOutput) {
         let frame = floor_line_frame();
         let (gw, gh) = (64u32, 48u32);
         let k_grid = frame.intrinsics.downscaled(4);
@@ -2637,6 +2663,15 @@ mod tests {
                 0.0
             }
         });
+        (frame, det, mvs)
+    }
+
+    /// The walls of [`corner_of_blank_walls`] as reconstructed by `stream`: two, within the grid's
+    /// discretisation of the floor lines (a grid row is 0.36 m of depth at the back wall) of the
+    /// truth (normals within 2°, distances within `max_distance_error`). Returns the stitched
+    /// depth at full-resolution (180, 40), on the side wall at z = 1.1 / ((180 − 127.5) / 120).
+    fn the_corner_cut_into_its_walls(stream: &mut Reconstructor, max_distance_error: f64) -> f64 {
+        let (frame, det, mvs) = corner_of_blank_walls();
         let rec = stream.reconstruct(&frame, &det, &mvs);
         let mut walls: Vec<DVec3> = rec
             .planes
@@ -2646,8 +2681,6 @@ mod tests {
             .collect();
         walls.sort_by(|a, b| a.x.total_cmp(&b.x));
         assert_eq!(walls.len(), 2, "{walls:?}");
-        // Within the grid's discretisation of the floor lines (a grid row is 0.36 m of depth at
-        // the back wall): normals within 2°, distances within 5 %.
         for (q, wall) in walls.iter().zip([DVec3::Z * 0.25, DVec3::X / 1.1]) {
             let angle = q
                 .normalize_or_zero()
@@ -2655,11 +2688,36 @@ mod tests {
                 .acos()
                 .to_degrees();
             let distance = (q.length() / wall.length() - 1.0).abs();
-            assert!(angle < 2.0 && distance < 0.05, "{q} for {wall}");
+            assert!(
+                angle < 2.0 && distance < max_distance_error,
+                "{q} for {wall}"
+            );
         }
-        // Full-resolution (180, 40) is on the side wall: z = 1.1 / ((180 − 127.5) / 120).
-        let d = f64::from(*rec.depth.get(180, 40));
+        f64::from(*rec.depth.get(180, 40))
+    }
+
+    /// The corner region stands on the two floor lines and is cut into its two walls, each at its
+    /// floor line's distance.
+    #[test]
+    fn an_upright_plane_standing_on_a_corner_is_cut_into_its_two_walls() {
+        let (mut stream, _) = stream_that_has_seen_the_floor();
+        let d = the_corner_cut_into_its_walls(&mut stream, 0.05);
         assert!((d - 1.1 * 120.0 / 52.5).abs() < 0.02, "{d}");
+    }
+
+    /// Before the stream knows the floor, the frame's own floor still finds the corner (its
+    /// vertical's image line does not depend on the floor's height), and each wall takes its
+    /// distance from its matched pixels rather than from a floor line that may be 10 % off. Here
+    /// the side wall's matched pixels (grid column 40) lie on the pooled plane 2.4 % beyond the
+    /// wall, and its floor line's normal is 1° off, so its distance comes out 8.6 % long.
+    #[test]
+    fn a_corner_seen_before_the_stream_knows_the_floor_is_cut_on_the_frames_own_floor() {
+        let mut stream = Reconstructor::new(ReconstructConfig {
+            world_up: Some([0.0, 0.0, 1.0]),
+            ..Default::default()
+        });
+        let d = the_corner_cut_into_its_walls(&mut stream, 0.1);
+        assert!((d / (1.1 * 120.0 / 52.5) - 1.0).abs() < 0.1, "{d}");
     }
 
     /// A patch of floor at the bottom of the view (grid rows 40–47, columns 16–47) matched as an
