@@ -87,6 +87,11 @@ enum Command {
         /// `max_sources`).
         #[arg(long)]
         select_config: Option<PathBuf>,
+        /// Select sources as the streaming pipeline does, at most `lookahead_frames` (select
+        /// settings) after the target; by default the paper's offline rule, which also takes
+        /// frames up to `max_frame_gap` ahead.
+        #[arg(long)]
+        live_select: bool,
         /// Print one JSON object instead of a table.
         #[arg(long)]
         json: bool,
@@ -249,15 +254,23 @@ struct PipeArgs {
     /// polygons, classes, counts) or `map.ply` (triangulated planes). Repeatable.
     #[arg(long)]
     export: Vec<PathBuf>,
+    /// Frames after each target that select waits for, to take sources from them too (adds that
+    /// many frame intervals of latency; default: the select settings').
+    #[arg(long)]
+    lookahead: Option<usize>,
 }
 
 impl PipeArgs {
     fn config(&self) -> PipelineConfig {
-        if self.lossless {
+        let mut config = if self.lossless {
             PipelineConfig::lossless()
         } else {
             PipelineConfig::realtime()
+        };
+        if let Some(frames) = self.lookahead {
+            config.select.lookahead_frames = frames;
         }
+        config
     }
 }
 
@@ -454,6 +467,7 @@ fn run(cli: Cli) -> Result<ExitCode> {
             reconstruct_config,
             fusion_config,
             select_config,
+            live_select,
             json,
         } => {
             let seq = source.open()?;
@@ -468,6 +482,7 @@ fn run(cli: Cli) -> Result<ExitCode> {
                     max_sources: sources.max(1),
                     ..select
                 },
+                live_select,
                 mvs,
                 reconstruct,
                 fusion,

@@ -8,9 +8,11 @@
 //! along the path, at least `keyframe_spacing_m` apart), under the same baseline and overlap rule.
 
 use crate::dataset::FrameMeta;
+use crate::frame::PosedFrame;
 use crate::geometry::{Intrinsics, Pose};
 use glam::DVec3;
 use serde::{Deserialize, Serialize};
+use std::sync::Arc;
 
 /// Source-selection settings.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -41,6 +43,13 @@ pub struct SelectConfig {
     /// metres, so that a camera standing still does not fill the set with one spot. By default
     /// 0.025 (half the smallest baseline).
     pub keyframe_spacing_m: f64,
+    /// Frames after a target that the streaming select stage waits for, so that they may be its
+    /// sources too; the target's output comes that many frame intervals later. The paper's offline
+    /// rule (and `eval` unless `--live-select`) looks `max_frame_gap` frames ahead. By default 8
+    /// (267 ms at 30 Hz): on the four 300-frame synthetic rooms (`eval --stage map --live-select`)
+    /// the map's F-score is 0.624 with earlier frames only (0), 0.771 with 4 and 0.816 with 8, as
+    /// with the offline rule (0.816).
+    pub lookahead_frames: usize,
 }
 
 impl Default for SelectConfig {
@@ -55,6 +64,7 @@ impl Default for SelectConfig {
             overlap_depth_m: 2.0,
             keyframes: 16,
             keyframe_spacing_m: 0.025,
+            lookahead_frames: 8,
         }
     }
 }
@@ -326,85 +336,156 @@ mod tests {
         );
     }
 
+    /// A 64 × 48 frame of a camera at `x` on the x axis.
+    fn frame_at(id: u64, x: f64) -> Arc<PosedFrame> {
+        Arc::new(
+            PosedFrame::new(
+                id,
+                id as i64,
+                image::RgbImage::new(64, 48),
+                None,
+                Intrinsics::new(50.0, 50.0, 31.5, 23.5, 64, 48).unwrap(),
+                Pose {
+                    rotation: glam::DMat3::IDENTITY,
+                    translation: DVec3::new(x, 0.0, 0.0),
+                },
+            )
+            .unwrap(),
+        )
+    }
+
     #[test]
     fn a_stream_that_stops_takes_its_sources_from_the_keyframes() {
-        let frame = |id: u64, x: f64| {
-            std::sync::Arc::new(
-                crate::frame::PosedFrame::new(
-                    id,
-                    id as i64,
-                    image::RgbImage::new(64, 48),
-                    None,
-                    Intrinsics::new(50.0, 50.0, 31.5, 23.5, 64, 48).unwrap(),
-                    Pose {
-                        rotation: glam::DMat3::IDENTITY,
-                        translation: DVec3::new(x, 0.0, 0.0),
-                    },
-                )
-                .unwrap(),
-            )
-        };
         let last_sources = |config: SelectConfig| {
             let mut buffer = KeyframeBuffer::new(config);
             let mut sources = Vec::new();
             // 2 cm per frame for 10 frames, then 40 frames standing at x = 0.2.
             for id in 0..50u64 {
                 let x = if id < 10 { 0.02 * id as f64 } else { 0.2 };
-                sources = buffer.select_and_push(frame(id, x));
+                let (target, chosen) = buffer.push(frame_at(id, x)).unwrap();
+                assert_eq!(target.id, id);
+                sources = chosen;
             }
             sources.iter().map(|f| f.id).collect::<Vec<_>>()
         };
-        let mut ids = last_sources(SelectConfig::default());
+        let causal = SelectConfig {
+            lookahead_frames: 0,
+            ..SelectConfig::default()
+        };
+        let mut ids = last_sources(causal);
         // The frames that left the window were kept 2.5 cm apart or more: 0, 2, 4, 6, 8 and 10
         // (x = 0 to 0.2 in steps of 0.04). Of these, 4 and 6 lie 0.12 and 0.08 m back.
         ids.sort_unstable();
         assert_eq!(ids, vec![4, 6]);
         let paper_rule = SelectConfig {
             keyframes: 0,
-            ..SelectConfig::default()
+            ..causal
         };
         assert!(last_sources(paper_rule).is_empty());
     }
+
+    /// A camera moving 2 cm per frame: with a lookahead of 6, target 10 comes out when frame 16
+    /// arrives and takes the frames 0.10 m behind and ahead (5 and 15) first; without lookahead
+    /// it has only earlier frames. The last six targets come out at the end of the stream with
+    /// what came after them: the last one has only earlier frames, 14 (0.10 m back) first.
+    #[test]
+    fn a_lookahead_lets_a_target_take_later_frames_as_sources() {
+        let config = SelectConfig {
+            lookahead_frames: 6,
+            ..SelectConfig::default()
+        };
+        let mut buffer = KeyframeBuffer::new(config);
+        let mut out = Vec::new();
+        for id in 0..20u64 {
+            let selected = buffer.push(frame_at(id, 0.02 * id as f64));
+            assert_eq!(selected.is_some(), id >= 6, "frame {id}");
+            out.extend(selected);
+        }
+        out.extend(buffer.finish());
+        let ids: Vec<u64> = out.iter().map(|(t, _)| t.id).collect();
+        assert_eq!(ids, (0..20).collect::<Vec<_>>());
+        let sources_of =
+            |selection: &Selection| -> Vec<u64> { selection.1.iter().map(|f| f.id).collect() };
+        let of_10 = sources_of(&out[10]);
+        assert_eq!(of_10.len(), 3);
+        assert!(of_10.contains(&5) && of_10.contains(&15), "{of_10:?}");
+        let of_19 = sources_of(&out[19]);
+        assert!(
+            of_19.contains(&14) && of_19.iter().all(|&i| i < 19),
+            "{of_19:?}"
+        );
+        let mut causal = KeyframeBuffer::new(SelectConfig {
+            lookahead_frames: 0,
+            ..SelectConfig::default()
+        });
+        let mut last = Vec::new();
+        for id in 0..=10u64 {
+            last = causal.push(frame_at(id, 0.02 * id as f64)).unwrap().1;
+        }
+        let ids = sources_of(&(frame_at(10, 0.2), last));
+        assert!(ids.contains(&5) && ids.iter().all(|&i| i < 10), "{ids:?}");
+    }
 }
 
-/// The streaming form of source selection: a bounded buffer of recent frames from which each new
-/// target picks its sources (past frames only), and the [`Keyframes`] kept of the frames that left
-/// it, for a target with no source among the recent ones.
+/// The streaming form of source selection: a bounded buffer of recent frames from which each
+/// target picks its sources (earlier frames, and the `lookahead_frames` after it once they have
+/// come), and the [`Keyframes`] kept of the frames that left it, for a target with no source among
+/// the recent ones.
 #[derive(Debug)]
 pub struct KeyframeBuffer {
     config: SelectConfig,
-    frames: std::collections::VecDeque<std::sync::Arc<crate::frame::PosedFrame>>,
-    keyframes: Keyframes<std::sync::Arc<crate::frame::PosedFrame>>,
+    /// Up to `max_frame_gap` frames before the oldest target still waiting, then the waiting ones.
+    frames: std::collections::VecDeque<Arc<PosedFrame>>,
+    /// How many of the newest `frames` still wait for their lookahead.
+    waiting: usize,
+    keyframes: Keyframes<Arc<PosedFrame>>,
 }
 
+/// A target and its sources (empty = "no source").
+pub type Selection = (Arc<PosedFrame>, Vec<Arc<PosedFrame>>);
+
 impl KeyframeBuffer {
-    /// A buffer holding the last `config.max_frame_gap` frames and up to `config.keyframes` older
-    /// ones.
+    /// A buffer holding the last `config.max_frame_gap` frames, the targets waiting for their
+    /// `config.lookahead_frames`, and up to `config.keyframes` older frames.
     pub fn new(config: SelectConfig) -> Self {
         Self {
             config,
-            frames: std::collections::VecDeque::with_capacity(config.max_frame_gap + 1),
+            frames: std::collections::VecDeque::with_capacity(
+                config.max_frame_gap + config.lookahead_frames + 1,
+            ),
+            waiting: 0,
             keyframes: Keyframes::default(),
         }
     }
 
-    /// Sources for `target` among the buffered frames (up to `max_sources`, empty = "no source"),
-    /// then adds `target` to the buffer.
-    pub fn select_and_push(
-        &mut self,
-        target: std::sync::Arc<crate::frame::PosedFrame>,
-    ) -> Vec<std::sync::Arc<crate::frame::PosedFrame>> {
-        let meta = |f: &crate::frame::PosedFrame| FrameMeta {
+    /// Adds the next frame of the stream; returns the target whose lookahead it completes (this
+    /// frame itself without lookahead) with its sources (up to `max_sources`).
+    pub fn push(&mut self, frame: Arc<PosedFrame>) -> Option<Selection> {
+        self.frames.push_back(frame);
+        self.waiting += 1;
+        (self.waiting > self.config.lookahead_frames).then(|| self.select_oldest_waiting())
+    }
+
+    /// At the end of the stream: the targets still waiting, oldest first, each with its sources
+    /// among the frames that came.
+    pub fn finish(&mut self) -> Vec<Selection> {
+        std::iter::from_fn(|| (self.waiting > 0).then(|| self.select_oldest_waiting())).collect()
+    }
+
+    fn select_oldest_waiting(&mut self) -> Selection {
+        let meta = |f: &PosedFrame| FrameMeta {
             id: f.id,
             timestamp_ns: f.timestamp_ns,
             world_from_cam: f.world_from_cam,
             has_depth: f.depth.is_some(),
         };
-        // Keyframes first, then the window, then the target: positions in one list.
-        let older: Vec<&std::sync::Arc<crate::frame::PosedFrame>> =
+        let target_pos = self.frames.len() - self.waiting;
+        let target = Arc::clone(&self.frames[target_pos]);
+        // Keyframes first, then the window (the target and its lookahead included): positions in
+        // one list.
+        let buffered: Vec<&Arc<PosedFrame>> =
             self.keyframes.iter().chain(self.frames.iter()).collect();
-        let mut metas: Vec<FrameMeta> = older.iter().map(|f| meta(f)).collect();
-        metas.push(meta(&target));
+        let metas: Vec<FrameMeta> = buffered.iter().map(|f| meta(f)).collect();
         let n_key = self.keyframes.len();
         let window = SelectConfig {
             max_frame_gap: self.frames.len(),
@@ -415,23 +496,22 @@ impl KeyframeBuffer {
             &window,
             &target.intrinsics,
             &metas,
-            metas.len() - 1,
+            n_key + target_pos,
             &keyframe_pos,
         );
-        let same_size = |f: &crate::frame::PosedFrame| f.size() == target.size();
         let sources = chosen
             .into_iter()
-            .filter_map(|i| older.get(i).map(|f| std::sync::Arc::clone(f)))
-            .filter(|f| same_size(f))
+            .filter_map(|i| buffered.get(i).map(|f| Arc::clone(f)))
+            .filter(|f| f.size() == target.size())
             .collect();
-        self.frames.push_back(target);
-        while self.frames.len() > self.config.max_frame_gap {
+        self.waiting -= 1;
+        while self.frames.len() - self.waiting > self.config.max_frame_gap {
             if let Some(left) = self.frames.pop_front() {
                 let centre = left.world_from_cam.translation;
                 self.keyframes.offer(&self.config, centre, left);
             }
         }
-        sources
+        (target, sources)
     }
 
     /// Frames buffered.

@@ -24,6 +24,7 @@ fn a_300_frame_room_fuses_into_accurate_planes() {
         stage: Stage::Map,
         max_frames: None,
         select: Default::default(),
+        live_select: false,
         mvs: Default::default(),
         reconstruct: Default::default(),
         fusion: Default::default(),

@@ -11,6 +11,9 @@ struct Seen {
     id: u64,
     mvs: bool,
     sources: usize,
+    /// Of its sources, how many come after it in the stream, and how far ahead the farthest is.
+    later_sources: usize,
+    farthest_ahead: u64,
     reconstructed: bool,
     map_update: bool,
 }
@@ -27,6 +30,13 @@ impl Sink for Collect {
             id: r.frame.id,
             mvs: r.mvs.is_some(),
             sources: r.sources.len(),
+            later_sources: r.sources.iter().filter(|s| s.id > r.frame.id).count(),
+            farthest_ahead: r
+                .sources
+                .iter()
+                .map(|s| s.id.saturating_sub(r.frame.id))
+                .max()
+                .unwrap_or(0),
             reconstructed: r.reconstruction.is_some() && r.detections.is_some(),
             map_update: r.map.is_some(),
         });
@@ -68,8 +78,12 @@ fn lossless_pipeline_processes_every_frame_that_has_a_source_in_order() {
     let seen = seen.lock().unwrap();
     assert_eq!(seen.len(), 24, "every frame reaches the sinks");
     assert!(seen.windows(2).all(|w| w[1].id > w[0].id) || stats.frames_no_source > 0);
-    // The first frames cannot have a source (the camera has not moved 5 cm yet).
-    assert!(!seen[0].mvs && seen[0].sources == 0);
+    // The first frame's sources can only be later frames (the select stage waits for the
+    // lookahead), and no source is farther ahead than that.
+    assert_eq!(seen[0].later_sources, seen[0].sources);
+    let lookahead = PipelineConfig::lossless().select.lookahead_frames as u64;
+    assert!(seen.iter().any(|s| s.later_sources > 0));
+    assert!(seen.iter().all(|s| s.farthest_ahead <= lookahead));
     assert!(seen.iter().filter(|s| s.mvs).all(|s| s.sources >= 1));
     // Every frame MVS ran on was also detected, reconstructed and fused; the others were not.
     assert!(

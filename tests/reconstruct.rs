@@ -82,13 +82,18 @@ fn over_a_stream_walls_are_held_to_the_learnt_room_axes_and_their_floor_contact(
     let config = ReconstructConfig::default();
     let matcher = SweepMatcher::new(MvsConfig::default()).unwrap();
     let detector = RegionDetector::default();
-    let mut buffer = KeyframeBuffer::new(SelectConfig::default());
+    // Earlier frames only, so that every frame comes out as it is pushed.
+    let mut buffer = KeyframeBuffer::new(SelectConfig {
+        lookahead_frames: 0,
+        ..SelectConfig::default()
+    });
     let mut stream = Reconstructor::new(config);
     let (mut streamed, mut alone) = (Vec::new(), Vec::new());
     let mut last_axis = None;
     for i in 0..seq.len() {
-        let frame = Arc::new(seq.read(i).unwrap());
-        let sources = buffer.select_and_push(frame.clone());
+        let Some((frame, sources)) = buffer.push(Arc::new(seq.read(i).unwrap())) else {
+            continue;
+        };
         if sources.is_empty() {
             continue;
         }

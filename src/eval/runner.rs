@@ -47,6 +47,9 @@ pub struct EvalOptions {
     pub max_frames: Option<usize>,
     /// Source selection (the paper's rule by default; sources may come after the target).
     pub select: SelectConfig,
+    /// Sources as the streaming pipeline selects them: at most `select.lookahead_frames` after the
+    /// target. Otherwise the paper's offline rule, up to `select.max_frame_gap` frames either side.
+    pub live_select: bool,
     /// MVS settings.
     pub mvs: MvsConfig,
     /// Reconstruction settings (stages `final` and `map`).
@@ -195,7 +198,12 @@ pub fn evaluate(
             offered += 1;
         }
         let kept: Vec<usize> = keyframes.iter().copied().collect();
-        let s = select_sources_or_keyframes(&options.select, &k, &metas, i, &kept);
+        let candidates = if options.live_select {
+            &metas[..=(i + options.select.lookahead_frames).min(metas.len() - 1)]
+        } else {
+            &metas[..]
+        };
+        let s = select_sources_or_keyframes(&options.select, &k, candidates, i, &kept);
         if s.is_empty() || !metas[i].has_depth {
             no_source += usize::from(s.is_empty());
             continue;

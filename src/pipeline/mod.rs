@@ -316,22 +316,27 @@ impl Pipeline {
         let select_config = config.select;
         handles.push(spawn("select", move || {
             let mut buffer = KeyframeBuffer::new(select_config);
-            for input in input_rx {
-                let sources = buffer.select_and_push(Arc::clone(&input.frame));
+            // The ingest times of the frames still waiting for their lookahead, oldest first.
+            let mut waiting: std::collections::VecDeque<(Instant, Option<f64>)> =
+                std::collections::VecDeque::new();
+            // Hands one selected target on; false once the stages downstream are gone.
+            let hand_on = |(frame, sources): (Arc<PosedFrame>, Vec<Arc<PosedFrame>>),
+                           (ingest, transport_us): (Instant, Option<f64>)|
+             -> bool {
                 let trace = FrameTrace {
-                    ingest: input.ingest,
+                    ingest,
                     selected: Instant::now(),
                     mvs_start: None,
                     mvs_end: None,
                     detect: None,
                     reconstruct_end: None,
                     fuse_end: None,
-                    transport_us: input.transport_us,
+                    transport_us,
                 };
                 if sources.is_empty() {
                     c.no_source.fetch_add(1, Ordering::Relaxed);
                     let result = FrameResult {
-                        frame: input.frame,
+                        frame,
                         sources,
                         mvs: None,
                         mvs_error: Some("no source view under the baseline rule".into()),
@@ -340,31 +345,41 @@ impl Pipeline {
                         map: None,
                         trace,
                     };
-                    if results_for_select.send(result).is_err() {
-                        break;
-                    }
-                    continue;
+                    return results_for_select.send(result).is_ok();
                 }
                 let job = Job {
-                    frame: input.frame,
+                    frame,
                     sources,
                     trace,
                 };
                 match mode {
-                    Mode::Lossless => {
-                        if job_tx.send(job).is_err() {
-                            break;
-                        }
-                    }
+                    Mode::Lossless => job_tx.send(job).is_ok(),
                     Mode::Realtime => match job_tx.try_send(job) {
-                        Ok(()) => {}
+                        Ok(()) => true,
                         // MVS is stalled with a full queue: this frame is skipped (the queue keeps
                         // newer-than-processed frames and MVS itself drains to the newest).
                         Err(TrySendError::Full(_)) => {
                             c.skipped.fetch_add(1, Ordering::Relaxed);
+                            true
                         }
-                        Err(TrySendError::Disconnected(_)) => break,
+                        Err(TrySendError::Disconnected(_)) => false,
                     },
+                }
+            };
+            for input in input_rx {
+                waiting.push_back((input.ingest, input.transport_us));
+                if let Some(selected) = buffer.push(input.frame)
+                    && let Some(times) = waiting.pop_front()
+                    && !hand_on(selected, times)
+                {
+                    return;
+                }
+            }
+            // The end of the stream: the targets still waiting for their lookahead go on with
+            // the frames that came.
+            for (selected, times) in buffer.finish().into_iter().zip(waiting) {
+                if !hand_on(selected, times) {
+                    return;
                 }
             }
         })?);
