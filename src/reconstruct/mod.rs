@@ -878,6 +878,8 @@ fn reconstruct_with_up(
         camera_height,
         stream_height.or(own_height).filter(|h| *h > 0.0),
     ) {
+        // Before the stream has a floor, the frame's own (which can be 13 % off: seed 5's first
+        // frames) only finds corners (see `split_corner`); every other rule here waits.
         let floor_of_stream = stream_height.is_some();
         // A region that fits no plane of its own, or only one that is not upright, but whose
         // pixels mostly lie on the stream's floor is floor.
@@ -937,7 +939,8 @@ fn reconstruct_with_up(
         }
         let floor_q = -up / stream_h;
         // The upright plane `line` through a floor line, held to the wall directions where near
-        // (its distance then the median of `points` along the held normal), with whether it was
+        // (its distance then the median of `points` along the held normal; without the stream's
+        // floor, the median of the matched pixels of `mask` along either normal), with whether it was
         // held, its line's normal and the median residual to it of the pixels of `mask` (within
         // `bbox`), where that is at most `max_residual`.
         let settle_on_line = |line: DVec3,
@@ -983,7 +986,12 @@ fn reconstruct_with_up(
                 .map(|r| (q, held_n.is_some(), line_n, r))
         };
         // The two walls of a region standing on a floor corner (`contact::corner_on_floor_lines`),
-        // each side of the corner's vertical settled on its line within `max_residual`.
+        // each side of the corner's vertical settled on its line within `max_residual`. The
+        // vertical's image line does not depend on the floor's height (the contacts scale about
+        // the camera with it), so a frame's own floor finds it; the sides' distances then come
+        // from their pixels (`settle_on_line`). Seed-7 subset frame 60: its back and side wall,
+        // whose pooled MVS normals were 24.7° apart, had merged into one plane before frame 66
+        // gave the stream a floor.
         let min_area = (config.min_area * n_grid as f32) as usize;
         let split_corner =
             |k: &Kept, corner: &contact::FloorCorner, contacts: &[DVec3], max_residual| {
@@ -1004,7 +1012,7 @@ fn reconstruct_with_up(
                 continue;
             }
             let contacts = contact::floor_contacts(&k.mask, k.bbox, &floor_mask, &k_grid, floor_q);
-            k.on_floor = contacts.len() >= FACE_MIN_FLOOR_CONTACTS;
+            k.on_floor = floor_of_stream && contacts.len() >= FACE_MIN_FLOOR_CONTACTS;
             // The upright plane of the line the region stands on, held to the wall directions
             // where near, with its normal; `None` where its pixels' MVS depth disagrees even
             // roughly (an occlusion edge: the floor seen far behind the region).
