@@ -6,6 +6,9 @@
 //! seed-3 synthetic room stands still from frame 205 to its end, 83 of its 300 frames. For those
 //! targets only, older frames that left the window are searched too ([`Keyframes`]: frames spread
 //! along the path, at least `keyframe_spacing_m` apart), under the same baseline and overlap rule.
+//!
+//! The streaming form ([`KeyframeBuffer`]) holds each target back until `lookahead_frames` more
+//! have come, so that later frames can be its sources as under the paper's offline rule.
 
 use crate::dataset::FrameMeta;
 use crate::frame::PosedFrame;
