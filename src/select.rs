@@ -425,7 +425,7 @@ mod tests {
         for id in 0..=10u64 {
             last = causal.push(frame_at(id, 0.02 * id as f64)).unwrap().1;
         }
-        let ids = sources_of(&(frame_at(10, 0.2), last));
+        let ids: Vec<u64> = last.iter().map(|f| f.id).collect();
         assert!(ids.contains(&5) && ids.iter().all(|&i| i < 10), "{ids:?}");
     }
 }

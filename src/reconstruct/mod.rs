@@ -872,8 +872,9 @@ fn reconstruct_with_up(
     };
 
     // Upright planes standing on the floor take its plane where they meet it (`contact`), the
-    // floor being the stream's: fused over many frames, where a frame's own can be 10 % off.
-    if let (Some(up), Some(cam_h), Some(stream_h)) = (
+    // floor being the stream's: fused over many frames, where a frame's own can be 10 % off
+    // (`floor_h`, the camera's height above it, is the frame's own only until the stream has one).
+    if let (Some(up), Some(cam_h), Some(floor_h)) = (
         up_cam,
         camera_height,
         stream_height.or(own_height).filter(|h| *h > 0.0),
@@ -881,6 +882,7 @@ fn reconstruct_with_up(
         // Before the stream has a floor, the frame's own (which can be 13 % off: seed 5's first
         // frames) only finds corners (see `split_corner`); every other rule here waits.
         let floor_of_stream = stream_height.is_some();
+        let floor_q = -up / floor_h;
         // A region that fits no plane of its own, or only one that is not upright, but whose
         // pixels mostly lie on the stream's floor is floor.
         // - Slanted: the pooled plane of a floor region holding a few table-leg or clutter pixels
@@ -896,14 +898,13 @@ fn reconstruct_with_up(
         //   the stream's is fused. Full sequences: stitched AbsRel 0.0476 → 0.0464 (seed 5
         //   0.0248 → 0.0226, seed 7 0.0381 → 0.0372), AP@0.2 m 0.557 → 0.557 (seed 7 0.493 →
         //   0.495, seed 3 0.572 → 0.569); HoloLens sample 0.0833 → 0.0815.
-        let stream_floor_q = -up / stream_h;
         let may_be_floor = |q: DVec3| {
             tilt(q, up).is_some_and(|t| {
                 let held_level = t.sin() > 1.0 - 1e-9;
                 t >= contact::UPRIGHT_DEG.to_radians()
                     && (!held_level
                         || horizontal_below(q)
-                            .is_some_and(|d| (d - stream_h).abs() < FLOOR_HEIGHT_M))
+                            .is_some_and(|d| (d - floor_h).abs() < FLOOR_HEIGHT_M))
             })
         };
         for k in kept
@@ -914,7 +915,7 @@ fn reconstruct_with_up(
             let mut total = 0usize;
             for (x, y) in k.pixels() {
                 total += 1;
-                if let Some(r) = residual_at(stream_floor_q, x, y) {
+                if let Some(r) = residual_at(floor_q, x, y) {
                     residuals.push(r, reliable_at(x, y));
                 }
             }
@@ -925,7 +926,7 @@ fn reconstruct_with_up(
                     .median(config.min_reliable_fraction)
                     .is_some_and(|r| r <= config.planarity_gate)
             {
-                k.q = stream_floor_q;
+                k.q = floor_q;
                 k.planar = true;
             }
         }
@@ -937,7 +938,6 @@ fn reconstruct_with_up(
                 }
             }
         }
-        let floor_q = -up / stream_h;
         // The upright plane `line` through a floor line, held to the wall directions where near
         // (its distance then the median of `points` along the held normal; without the stream's
         // floor, the median of the matched pixels of `mask` along either normal), with whether it was
@@ -952,23 +952,30 @@ fn reconstruct_with_up(
             let line_n = line.normalize_or_zero();
             let held_n = manhattan_cam
                 .and_then(|axis| manhattan::nearest_axis(line_n, up, axis, manhattan_snap));
-            let q = if floor_of_stream {
-                match held_n {
-                    Some(m) => m / contact::median_along(m, points).filter(|d| *d > 0.0)?,
-                    None => line,
+            let distance = |n: DVec3| {
+                let d = if floor_of_stream {
+                    contact::median_along(n, points)
+                } else {
+                    // The mask's matched MVS points.
+                    let matched: Vec<DVec3> = (bbox[1]..bbox[3])
+                        .flat_map(|y| (bbox[0]..bbox[2]).map(move |x| (x, y)))
+                        .filter(|&(x, y)| *mask.get(x, y) && reliable_at(x, y))
+                        .filter_map(|(x, y)| {
+                            let r = ray(x, y);
+                            let s = f64::from(q_at(x, y).dot(r.as_vec3()));
+                            (s > 0.0).then(|| r / s)
+                        })
+                        .collect();
+                    contact::median_along(n, &matched)
+                };
+                d.filter(|d| *d > 0.0)
+            };
+            let q = match held_n {
+                None if floor_of_stream => line,
+                _ => {
+                    let n = held_n.unwrap_or(line_n);
+                    n / distance(n)?
                 }
-            } else {
-                let n = held_n.unwrap_or(line_n);
-                let mut along = Vec::new();
-                for y in bbox[1]..bbox[3] {
-                    for x in bbox[0]..bbox[2] {
-                        let (r, s) = (ray(x, y), f64::from(q_at(x, y).dot(ray(x, y).as_vec3())));
-                        if *mask.get(x, y) && reliable_at(x, y) && s > 0.0 {
-                            along.push(n.dot(r) / s);
-                        }
-                    }
-                }
-                n / median(along).filter(|d| *d > 0.0)?
             };
             let mut residuals = Residuals::default();
             for y in bbox[1]..bbox[3] {
@@ -1095,7 +1102,7 @@ fn reconstruct_with_up(
             .iter_mut()
             .filter(|k| floor_of_stream && k.planar && upright(k.q))
         {
-            let heights = k.points_on_plane(&ray).map(|p| up.dot(p) + stream_h);
+            let heights = k.points_on_plane(&ray).map(|p| up.dot(p) + floor_h);
             if median(heights.collect()).is_none_or(|h| h < UPRIGHT_MIN_HEIGHT_M) {
                 k.planar = false;
             }
