@@ -1647,7 +1647,8 @@ pub fn mask_nms(planes: Vec<ReconstructedPlane>, threshold: f32) -> Vec<Reconstr
 
 /// Stitched depth at full resolution: each instance (mask on the `1/scale` grid, `q = −p`) gives
 /// `D = 1/(qᵀ r)` inside its mask; where masks overlap the nearest positive depth wins; pixels
-/// outside every mask (or where no instance gives a positive depth) keep `pixel_depth`.
+/// outside every mask (or where no instance gives a positive depth) keep `pixel_depth`, which is
+/// the frame's size (a map of another size gives an all-invalid result).
 pub fn stitch_depth(
     frame: &PosedFrame,
     pixel_depth: &DepthMap,
@@ -1655,58 +1656,73 @@ pub fn stitch_depth(
     instances: &[(&Raster<bool>, Vec3)],
 ) -> DepthMap {
     let (w, h) = frame.size();
+    if pixel_depth.size() != (w, h) {
+        return Raster::filled(w, h, 0.0);
+    }
     let s = scale.max(1);
     let k = frame.intrinsics.k_inv_f32();
     // Which instances cover each detector cell, as offsets into one index list (CSR): a pixel then
     // tests only the one or two masks over it instead of every mask.
     let (gw, gh) = (w.div_ceil(s) as usize, h.div_ceil(s) as usize);
-    fn covered(mask: &Raster<bool>, gw: usize, gh: usize) -> impl Iterator<Item = usize> + '_ {
-        let (mw, mh) = mask.size();
-        (0..gh.min(mh as usize)).flat_map(move |gy| {
-            (0..gw.min(mw as usize))
-                .filter(move |&gx| *mask.get(gx as u32, gy as u32))
-                .map(move |gx| gy * gw + gx)
+    let covered: Vec<Vec<usize>> = instances
+        .iter()
+        .map(|(mask, _)| {
+            let (mw, mh) = (mask.width() as usize, mask.height() as usize);
+            let mut cells = Vec::new();
+            for gy in 0..gh.min(mh) {
+                let row = &mask.as_slice()[gy * mw..gy * mw + gw.min(mw)];
+                cells.extend(
+                    row.iter()
+                        .enumerate()
+                        .filter(|&(_, &on)| on)
+                        .map(|(gx, _)| gy * gw + gx),
+                );
+            }
+            cells
         })
-    }
+        .collect();
     let mut offsets = vec![0usize; gw * gh + 1];
-    for (mask, _) in instances {
-        for cell in covered(mask, gw, gh) {
-            offsets[cell + 1] += 1;
-        }
+    for &cell in covered.iter().flatten() {
+        offsets[cell + 1] += 1;
     }
     for i in 1..offsets.len() {
         offsets[i] += offsets[i - 1];
     }
     let mut next = offsets.clone();
     let mut members = vec![0usize; offsets[gw * gh]];
-    for (j, (mask, _)) in instances.iter().enumerate() {
-        for cell in covered(mask, gw, gh) {
+    for (j, cells) in covered.iter().enumerate() {
+        for &cell in cells {
             members[next[cell]] = j;
             next[cell] += 1;
         }
     }
-    let mut out = vec![0.0f32; w as usize * h as usize];
-    out.par_chunks_mut(w as usize)
-        .enumerate()
-        .for_each(|(y, row)| {
-            let gy = y / s as usize;
-            for (x, o) in row.iter_mut().enumerate() {
-                let cell = gy * gw + x / s as usize;
-                let r = k * Vec3::new(x as f32, y as f32, 1.0);
-                let mut best = f32::INFINITY;
-                for &j in &members[offsets[cell]..offsets[cell + 1]] {
-                    let d = 1.0 / instances[j].1.dot(r);
-                    if d > 1e-4 && d.is_finite() && d < best {
-                        best = d;
+    let (wu, su) = (w as usize, s as usize);
+    let mut out = pixel_depth.as_slice().to_vec();
+    out.par_chunks_mut(wu).enumerate().for_each(|(y, row)| {
+        let gy = y / su;
+        for (gx, span) in row.chunks_mut(su).enumerate() {
+            let cell = gy * gw + gx;
+            let over = &members[offsets[cell]..offsets[cell + 1]];
+            if over.is_empty() {
+                continue; // outside every mask: the pixel-planar depth stays
+            }
+            for (dx, o) in span.iter_mut().enumerate() {
+                let r = k * Vec3::new((gx * su + dx) as f32, y as f32, 1.0);
+                // The nearest depth in (1e-4 m, 1e30 m) is the largest inverse depth `qᵀr` in
+                // (1e-30, 1e4) per metre.
+                let mut best = 1e-30f32;
+                for &j in over {
+                    let inverse = instances[j].1.dot(r);
+                    if inverse > best && inverse < 1e4 {
+                        best = inverse;
                     }
                 }
-                *o = if best.is_finite() {
-                    best
-                } else {
-                    *pixel_depth.get(x as u32, y as u32)
-                };
+                if best > 1e-30 {
+                    *o = 1.0 / best;
+                }
             }
-        });
+        }
+    });
     Raster::from_vec(w, h, out).unwrap_or_else(|_| Raster::filled(w, h, 0.0))
 }
 
@@ -1815,6 +1831,22 @@ mod tests {
         );
         assert!((d.get(5, 0) - 3.0).abs() < 1e-5);
         assert_eq!(*d.get(7, 0), 7.0, "outside every mask: pixel-planar depth");
+        // A plane behind the camera over a pixel gives no depth there: the pixel-planar depth
+        // stays, and beside a plane ahead the plane ahead wins whatever the mask order.
+        let behind = Vec3::new(0.0, 0.0, -0.5);
+        let d = stitch_depth(
+            &frame,
+            &pixel,
+            2,
+            &[(&a, behind), (&b, Vec3::new(0.0, 0.0, 0.25))],
+        );
+        assert_eq!(*d.get(0, 0), 7.0);
+        assert!((d.get(3, 0) - 4.0).abs() < 1e-5);
+        // A pixel-planar map of another size than the frame: every pixel invalid.
+        let small = Raster::filled(4, 4, 7.0f32);
+        let d = stitch_depth(&frame, &small, 2, &[(&a, Vec3::new(0.0, 0.0, 0.5))]);
+        assert_eq!(d.size(), (8, 8));
+        assert!(d.as_slice().iter().all(|&v| v == 0.0));
     }
 
     /// Detections of one region covering the whole `gw × gh` grid (of 1/4 of the image).

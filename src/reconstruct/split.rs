@@ -90,7 +90,10 @@ fn residual(q: DVec3, p: &RayPoint) -> Option<f64> {
 
 /// Whether a point lies on the plane `q` (within [`INLIER_RESIDUAL`]).
 fn is_inlier(q: DVec3, p: &RayPoint) -> bool {
-    residual(q, p).is_some_and(|r| r < INLIER_RESIDUAL)
+    // `residual(q, p) < INLIER_RESIDUAL` without its division: this runs for every point of a
+    // region under every sampled plane.
+    let s_plane = q.dot(p.r);
+    s_plane > 0.0 && (p.s - s_plane).abs() < INLIER_RESIDUAL * s_plane
 }
 
 /// The least-squares plane `qᵀr = s` through the points.
