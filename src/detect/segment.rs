@@ -40,6 +40,33 @@ impl Forest {
     }
 }
 
+/// Sorts edges by weight, stably (edges of equal weight keep their order), as
+/// `sort_by(total_cmp)` would for these weights: colour distances are non-negative and finite, so
+/// their bit patterns order as they do, and an LSD radix sort over the bits (four passes of 8) is
+/// several times faster than a comparison sort of the ~77 000 edges of a 160×120 grid.
+fn sort_by_weight(edges: &mut Vec<(f32, u32, u32)>) {
+    let mut scratch = vec![(0.0f32, 0u32, 0u32); edges.len()];
+    for shift in [0u32, 8, 16, 24] {
+        let digit = |e: &(f32, u32, u32)| ((e.0.to_bits() >> shift) & 0xff) as usize;
+        let mut start = [0usize; 257];
+        for e in edges.iter() {
+            start[digit(e) + 1] += 1;
+        }
+        if start.contains(&edges.len()) {
+            continue; // every edge has this digit: the pass would not move any
+        }
+        for d in 1..257 {
+            start[d] += start[d - 1];
+        }
+        for e in edges.iter() {
+            let d = digit(e);
+            scratch[start[d]] = *e;
+            start[d] += 1;
+        }
+        std::mem::swap(edges, &mut scratch);
+    }
+}
+
 /// Segments an RGB image (f32 channels, `rgb[3·i + c]`, 0–255) of `width × height` into regions:
 /// returns a label per pixel (0..n, dense, row-major order of first appearance) and n.
 /// `k` sets the scale (larger → bigger regions); regions smaller than `min_size` pixels are merged
@@ -75,7 +102,7 @@ pub fn segment(
             }
         }
     }
-    edges.sort_by(|a, b| a.0.total_cmp(&b.0));
+    sort_by_weight(&mut edges);
     let mut f = Forest::new(n);
     for &(wgt, a, b) in &edges {
         let (ra, rb) = (f.find(a), f.find(b));
@@ -113,6 +140,37 @@ pub fn segment(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn edges_sort_by_weight_as_a_stable_comparison_sort_does() {
+        // Weights with ties (quantised), zeros, and values spanning every radix digit.
+        let mut state = 12345u32;
+        let mut next = || {
+            state = state.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+            state
+        };
+        let mut edges: Vec<(f32, u32, u32)> = (0..5000u32)
+            .map(|i| {
+                let r = next();
+                let w = match r % 4 {
+                    0 => 0.0,
+                    1 => (r % 16) as f32,
+                    2 => (r >> 8) as f32 / 1000.0,
+                    _ => 441.67 * (r % 1000) as f32 / 999.0,
+                };
+                (w, i, r)
+            })
+            .collect();
+        let mut expected = edges.clone();
+        expected.sort_by(|a, b| a.0.total_cmp(&b.0));
+        sort_by_weight(&mut edges);
+        assert_eq!(edges, expected);
+        // All equal: order kept.
+        let mut same: Vec<(f32, u32, u32)> = (0..10).map(|i| (3.5, i, i)).collect();
+        let before = same.clone();
+        sort_by_weight(&mut same);
+        assert_eq!(same, before);
+    }
 
     #[test]
     fn two_flat_halves_become_two_regions() {
