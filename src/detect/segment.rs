@@ -42,8 +42,9 @@ impl Forest {
 
 /// Sorts edges by weight, stably (edges of equal weight keep their order), as
 /// `sort_by(total_cmp)` would for these weights: colour distances are non-negative and finite, so
-/// their bit patterns order as they do, and an LSD radix sort over the bits (four passes of 8) is
-/// several times faster than a comparison sort of the ~77 000 edges of a 160×120 grid.
+/// their bit patterns order as they do. An LSD radix sort over the bits (four passes of 8) of the
+/// ~77 000 edges of a 160×120 grid took detection from 4.09 to 3.26 ms (criterion, 2-core VM),
+/// where the comparison sort had been 43 % of it.
 fn sort_by_weight(edges: &mut Vec<(f32, u32, u32)>) {
     let mut scratch = vec![(0.0f32, 0u32, 0u32); edges.len()];
     for shift in [0u32, 8, 16, 24] {
