@@ -1645,6 +1645,12 @@ pub fn mask_nms(planes: Vec<ReconstructedPlane>, threshold: f32) -> Vec<Reconstr
     kept
 }
 
+/// A plane gives a stitched depth only where its inverse depth `qᵀr` is below this (the depth
+/// beyond 0.1 mm: nearer is no surface) …
+const STITCH_MAX_INVERSE_DEPTH: f32 = 1e4;
+/// … and above this (the depth within 10³⁰ m, where `1 / qᵀr` would overflow towards infinity).
+const STITCH_MIN_INVERSE_DEPTH: f32 = 1e-30;
+
 /// Stitched depth at full resolution: each instance (mask on the `1/scale` grid, `q = −p`) gives
 /// `D = 1/(qᵀ r)` inside its mask; where masks overlap the nearest positive depth wins; pixels
 /// outside every mask (or where no instance gives a positive depth) keep `pixel_depth`, which is
@@ -1697,33 +1703,35 @@ pub fn stitch_depth(
         }
     }
     let (wu, su) = (w as usize, s as usize);
-    let mut out = pixel_depth.as_slice().to_vec();
-    out.par_chunks_mut(wu).enumerate().for_each(|(y, row)| {
-        let gy = y / su;
-        for (gx, span) in row.chunks_mut(su).enumerate() {
-            let cell = gy * gw + gx;
-            let over = &members[offsets[cell]..offsets[cell + 1]];
-            if over.is_empty() {
-                continue; // outside every mask: the pixel-planar depth stays
-            }
-            for (dx, o) in span.iter_mut().enumerate() {
-                let r = k * Vec3::new((gx * su + dx) as f32, y as f32, 1.0);
-                // The nearest depth in (1e-4 m, 1e30 m) is the largest inverse depth `qᵀr` in
-                // (1e-30, 1e4) per metre.
-                let mut best = 1e-30f32;
-                for &j in over {
-                    let inverse = instances[j].1.dot(r);
-                    if inverse > best && inverse < 1e4 {
-                        best = inverse;
+    let mut out = pixel_depth.clone();
+    out.as_mut_slice()
+        .par_chunks_mut(wu)
+        .enumerate()
+        .for_each(|(y, row)| {
+            let gy = y / su;
+            for (gx, span) in row.chunks_mut(su).enumerate() {
+                let cell = gy * gw + gx;
+                let over = &members[offsets[cell]..offsets[cell + 1]];
+                if over.is_empty() {
+                    continue; // outside every mask: the pixel-planar depth stays
+                }
+                for (dx, o) in span.iter_mut().enumerate() {
+                    let r = k * Vec3::new((gx * su + dx) as f32, y as f32, 1.0);
+                    // The nearest depth in range is the largest inverse depth `qᵀr` in range.
+                    let mut best = STITCH_MIN_INVERSE_DEPTH;
+                    for &j in over {
+                        let inverse = instances[j].1.dot(r);
+                        if inverse > best && inverse < STITCH_MAX_INVERSE_DEPTH {
+                            best = inverse;
+                        }
+                    }
+                    if best > STITCH_MIN_INVERSE_DEPTH {
+                        *o = 1.0 / best;
                     }
                 }
-                if best > 1e-30 {
-                    *o = 1.0 / best;
-                }
             }
-        }
-    });
-    Raster::from_vec(w, h, out).unwrap_or_else(|_| Raster::filled(w, h, 0.0))
+        });
+    out
 }
 
 /// Upsamples a detector-grid mask to full resolution (nearest).
@@ -1832,7 +1840,7 @@ mod tests {
         assert!((d.get(5, 0) - 3.0).abs() < 1e-5);
         assert_eq!(*d.get(7, 0), 7.0, "outside every mask: pixel-planar depth");
         // A plane behind the camera over a pixel gives no depth there: the pixel-planar depth
-        // stays, and beside a plane ahead the plane ahead wins whatever the mask order.
+        // stays, and where its mask overlaps one of a plane ahead, that plane gives the depth.
         let behind = Vec3::new(0.0, 0.0, -0.5);
         let d = stitch_depth(
             &frame,
