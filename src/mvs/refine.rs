@@ -232,70 +232,242 @@ const FIT_DEPTH_GATE: f32 = 0.08;
 /// plane's inverse depth is linear in the ray (`s = −pᵀr`), so a weighted linear least-squares fit
 /// of p to the neighbours' `(r, s)` (edge-aware weights, same-surface gate) gives the orientation.
 /// The fitted plane is then scaled to keep the pixel's own refined depth.
+///
+/// Rows run in parallel; within a row, centres whose whole window lies inside the grid are fitted
+/// [`LANES`] at a time ([`LocalFit::sums_of_lanes`], the same arithmetic per centre as the
+/// one-centre [`LocalFit::sums`] used near the borders, so the result does not depend on the
+/// path).
 fn fit_local_planes(
     rays: &[Vec3],
     guide: &crate::raster::Raster<f32>,
     planes: &mut [Vec3],
     gamma: f32,
 ) {
-    let (w, h) = (guide.width() as i32, guide.height() as i32);
-    let g = guide.as_slice();
-    let inv: Vec<f32> = planes.iter().zip(rays).map(|(p, r)| -p.dot(*r)).collect();
-    let weight = super::upsample::RangeWeights::new(gamma);
-    let fitted: Vec<Vec3> = (0..planes.len())
-        .into_par_iter()
-        .map(|i| {
-            let (x, y) = (i as i32 % w, i as i32 / w);
-            let s0 = inv[i];
-            if s0 <= 0.0 {
-                return planes[i];
+    let w = guide.width() as usize;
+    let fit = LocalFit {
+        width: w,
+        height: guide.height() as usize,
+        guide: guide.as_slice(),
+        inv: planes.iter().zip(rays).map(|(p, r)| -p.dot(*r)).collect(),
+        ray_x: rays.iter().map(|r| r.x).collect(),
+        ray_y: rays.iter().map(|r| r.y).collect(),
+        ray_z: rays.iter().map(|r| r.z).collect(),
+        weight: super::upsample::RangeWeights::new(gamma),
+    };
+    let reach = FIT_RADIUS as usize;
+    let mut fitted = planes.to_vec();
+    fitted.par_chunks_mut(w).enumerate().for_each(|(y, row)| {
+        let mut x = 0;
+        while x < w {
+            let i = y * w + x;
+            if x >= reach && x + LANES + reach <= w {
+                let sums = fit.sums_of_lanes(i);
+                for (k, sums) in sums.iter().enumerate() {
+                    row[x + k] = fit.solve(sums, i + k, planes[i + k], rays[i + k]);
+                }
+                x += LANES;
+            } else {
+                row[x] = fit.solve(&fit.sums(i), i, planes[i], rays[i]);
+                x += 1;
             }
-            // Normal equations of min Σ w (rᵀp + s)²: (Σ w r rᵀ) p = −Σ w s r.
-            let (mut a, mut b, mut n) = ([[0.0f32; 3]; 3], Vec3::ZERO, 0usize);
-            for dy in (-FIT_RADIUS..=FIT_RADIUS).step_by(FIT_STRIDE) {
-                for dx in (-FIT_RADIUS..=FIT_RADIUS).step_by(FIT_STRIDE) {
-                    let (xx, yy) = (x + dx, y + dy);
-                    if xx < 0 || yy < 0 || xx >= w || yy >= h {
-                        continue;
-                    }
-                    let j = (yy * w + xx) as usize;
-                    let s = inv[j];
-                    if s <= 0.0 || (s - s0).abs() > FIT_DEPTH_GATE * s0 {
-                        continue;
-                    }
-                    let wt = weight.at(g[j] - g[i]);
-                    let r = rays[j];
-                    let ra = r.to_array();
-                    for (row, ar) in a.iter_mut().zip(ra) {
-                        for (v, ac) in row.iter_mut().zip(ra) {
-                            *v += wt * ar * ac;
+        }
+    });
+    planes.copy_from_slice(&fitted);
+}
+
+/// What the local plane fit reads: the grid's inverse depths, rays (as three component planes, so
+/// [`LANES`] neighbours load at once) and guide.
+struct LocalFit<'g> {
+    width: usize,
+    height: usize,
+    guide: &'g [f32],
+    inv: Vec<f32>,
+    ray_x: Vec<f32>,
+    ray_y: Vec<f32>,
+    ray_z: Vec<f32>,
+    weight: super::upsample::RangeWeights,
+}
+
+/// The normal equations `(Σ w r rᵀ) p = −Σ w s r` of one centre and how many neighbours entered.
+#[derive(Clone, Copy, Default)]
+struct FitSums {
+    a: [[f32; 3]; 3],
+    b: [f32; 3],
+    n: usize,
+}
+
+impl FitSums {
+    /// Adds neighbour ray `r` with weight `wt` and inverse depth `s`.
+    #[inline]
+    fn add(&mut self, r: [f32; 3], wt: f32, s: f32) {
+        for (row, ar) in self.a.iter_mut().zip(r) {
+            for (v, ac) in row.iter_mut().zip(r) {
+                *v += wt * ar * ac;
+            }
+        }
+        for (b, rc) in self.b.iter_mut().zip(r) {
+            *b -= rc * (wt * s);
+        }
+    }
+}
+
+impl LocalFit<'_> {
+    /// Whether a neighbour of inverse depth `s` lies on the surface of a centre of inverse depth
+    /// `s0`.
+    #[inline]
+    fn same_surface(s: f32, s0: f32) -> bool {
+        // `|`, not `||`: no branch, so the lane loop vectorises.
+        !((s <= 0.0) | ((s - s0).abs() > FIT_DEPTH_GATE * s0))
+    }
+
+    /// The sums of centre `i`, any position in the grid.
+    fn sums(&self, i: usize) -> FitSums {
+        let (w, h) = (self.width as i32, self.height as i32);
+        let (x, y) = (i as i32 % w, i as i32 / w);
+        let s0 = self.inv[i];
+        let mut sums = FitSums::default();
+        for dy in (-FIT_RADIUS..=FIT_RADIUS).step_by(FIT_STRIDE) {
+            for dx in (-FIT_RADIUS..=FIT_RADIUS).step_by(FIT_STRIDE) {
+                let (xx, yy) = (x + dx, y + dy);
+                if xx < 0 || yy < 0 || xx >= w || yy >= h {
+                    continue;
+                }
+                let j = (yy * w + xx) as usize;
+                let s = self.inv[j];
+                if !Self::same_surface(s, s0) {
+                    continue;
+                }
+                let wt = self.weight.at(self.guide[j] - self.guide[i]);
+                sums.add([self.ray_x[j], self.ray_y[j], self.ray_z[j]], wt, s);
+                sums.n += 1;
+            }
+        }
+        sums
+    }
+
+    /// The sums of the [`LANES`] centres from `i` on, all of whose windows lie inside the grid
+    /// columns (rows outside the grid are skipped as in [`LocalFit::sums`]). The accumulators are
+    /// one lane array per matrix entry so the loops vectorise; a neighbour off the surface adds
+    /// zero, which leaves the sums as skipping it does.
+    fn sums_of_lanes(&self, i: usize) -> [FitSums; LANES] {
+        let w = self.width;
+        let y = i / w;
+        let s0: Lane = std::array::from_fn(|k| self.inv[i + k]);
+        let g0: Lane = std::array::from_fn(|k| self.guide[i + k]);
+        let mut a = [[[0.0f32; LANES]; 3]; 3];
+        let mut b = [[0.0f32; LANES]; 3];
+        let mut n = [0usize; LANES];
+        for dy in (-FIT_RADIUS..=FIT_RADIUS).step_by(FIT_STRIDE) {
+            let yy = y as i32 + dy;
+            if yy < 0 || yy >= self.height as i32 {
+                continue;
+            }
+            for dx in (-FIT_RADIUS..=FIT_RADIUS).step_by(FIT_STRIDE) {
+                let j = (i as i32 + dy * w as i32 + dx) as usize;
+                let lane = |v: &[f32]| -> Lane {
+                    let mut out = [0.0f32; LANES];
+                    out.copy_from_slice(&v[j..j + LANES]);
+                    out
+                };
+                let (inv, guide) = (lane(&self.inv), lane(self.guide));
+                let r = [lane(&self.ray_x), lane(&self.ray_y), lane(&self.ray_z)];
+                // The table reads in a loop of their own, so the gate and sums vectorise.
+                let weight: Lane = std::array::from_fn(|k| self.weight.at(guide[k] - g0[k]));
+                let mut wt = [0.0f32; LANES];
+                let mut ws = [0.0f32; LANES];
+                for k in 0..LANES {
+                    let on = Self::same_surface(inv[k], s0[k]);
+                    wt[k] = if on { weight[k] } else { 0.0 };
+                    ws[k] = if on { weight[k] * inv[k] } else { 0.0 };
+                    n[k] += usize::from(on);
+                }
+                for (row, ar) in a.iter_mut().zip(&r) {
+                    for (v, ac) in row.iter_mut().zip(&r) {
+                        for k in 0..LANES {
+                            v[k] += wt[k] * ar[k] * ac[k];
                         }
                     }
-                    b -= r * (wt * s);
-                    n += 1;
+                }
+                for (bc, rc) in b.iter_mut().zip(&r) {
+                    for k in 0..LANES {
+                        bc[k] -= rc[k] * ws[k];
+                    }
                 }
             }
-            if n < 8 {
-                return planes[i];
-            }
-            let m = glam::Mat3::from_cols_array_2d(&a);
-            if m.determinant().abs() < 1e-12 {
-                return planes[i];
-            }
-            let p = m.inverse() * b;
-            let sp = -p.dot(rays[i]);
-            if !(sp > 0.0 && p.is_finite()) {
-                return planes[i];
-            }
-            p * (s0 / sp)
+        }
+        std::array::from_fn(|k| FitSums {
+            a: a.map(|row| row.map(|v| v[k])),
+            b: b.map(|bc| bc[k]),
+            n: n[k],
         })
-        .collect();
-    planes.copy_from_slice(&fitted);
+    }
+
+    /// Centre `i`'s fitted plane scaled to its own inverse depth, or its current plane `p` where
+    /// the fit is undetermined (too few neighbours, singular, or behind the camera).
+    fn solve(&self, sums: &FitSums, i: usize, p: Vec3, ray: Vec3) -> Vec3 {
+        let s0 = self.inv[i];
+        if s0 <= 0.0 || sums.n < 8 {
+            return p;
+        }
+        let m = glam::Mat3::from_cols_array_2d(&sums.a);
+        if m.determinant().abs() < 1e-12 {
+            return p;
+        }
+        let fitted = m.inverse() * Vec3::from_array(sums.b);
+        let sp = -fitted.dot(ray);
+        if !(sp > 0.0 && fitted.is_finite()) {
+            return p;
+        }
+        fitted * (s0 / sp)
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn lane_sums_equal_the_one_centre_sums() {
+        // Two surfaces, a ragged guide and some pixels without depth, so the gate, the range
+        // weights and the row clipping all vary across the lanes.
+        let (w, h) = (40usize, 12usize);
+        let k =
+            crate::geometry::Intrinsics::new(30.0, 30.0, 19.5, 5.5, w as u32, h as u32).unwrap();
+        let rays = super::super::volume::pixel_rays(&k);
+        let inv: Vec<f32> = (0..w * h)
+            .map(|i| match i % 17 {
+                0 => 0.0,
+                n if n < 9 => 0.5 + 0.01 * (i % 5) as f32,
+                _ => 0.9,
+            })
+            .collect();
+        let guide: Vec<f32> = (0..w * h).map(|i| ((i * 37) % 91) as f32).collect();
+        let fit = LocalFit {
+            width: w,
+            height: h,
+            guide: &guide,
+            inv,
+            ray_x: rays.iter().map(|r| r.x).collect(),
+            ray_y: rays.iter().map(|r| r.y).collect(),
+            ray_z: rays.iter().map(|r| r.z).collect(),
+            weight: crate::mvs::upsample::RangeWeights::new(25.0),
+        };
+        let reach = FIT_RADIUS as usize;
+        let mut checked = 0;
+        for y in 0..h {
+            for x0 in reach..=w - LANES - reach {
+                let i = y * w + x0;
+                for (k, lane) in fit.sums_of_lanes(i).iter().enumerate() {
+                    let one = fit.sums(i + k);
+                    assert_eq!(lane.n, one.n, "centre {}", i + k);
+                    assert_eq!(lane.a, one.a, "centre {}", i + k);
+                    assert_eq!(lane.b, one.b, "centre {}", i + k);
+                    checked += 1;
+                }
+            }
+        }
+        assert_eq!(checked, h * (w - LANES - 2 * reach + 1) * LANES);
+    }
 
     #[test]
     fn local_fit_recovers_a_slanted_plane_from_inverse_depths() {

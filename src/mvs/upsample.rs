@@ -5,6 +5,7 @@
 //! Plane parameters of one target camera average meaningfully (soft pooling does the same), and on a
 //! planar region they are constant, so upsampling p instead of depth keeps planes planar.
 
+use super::volume::{LANES, Lane};
 use crate::geometry::Intrinsics;
 use crate::raster::{DepthMap, Raster};
 use glam::Vec3;
@@ -27,7 +28,8 @@ impl RangeWeights {
     /// The weight of a grey-level difference.
     #[inline]
     pub fn at(&self, difference: f32) -> f32 {
-        self.0[(difference.abs() as usize).min(255)]
+        // `as u8` saturates to 0–255 (NaN to 0): the whole-level index, with no bounds check.
+        self.0[usize::from(difference.abs() as u8)]
     }
 }
 
@@ -104,6 +106,58 @@ impl<'a> Blender<'a> {
         }
         (acc / wsum, conf)
     }
+
+    /// The pixel-planar depths of the [`LANES`] output pixels from (xh, yh) on (all inside the
+    /// row), with guide values `g` and rays `(ray_x[k], ray_y, 1)`: [`Blender::at`] and
+    /// [`planar_depth`] with the same arithmetic per pixel, laid out one array per quantity so the
+    /// weights, sums and divisions vectorise.
+    #[inline]
+    fn depths(&self, xh: usize, yh: usize, g: &Lane, ray_x: &Lane, ray_y: f32) -> Lane {
+        let (y0, fy) = self.rows[yh];
+        let (x_step, y_step) = self.steps;
+        let mut index = [0usize; LANES];
+        let mut fx = [0.0f32; LANES];
+        for (k, (index, fx)) in index.iter_mut().zip(&mut fx).enumerate() {
+            let (x0, f) = self.columns[xh + k];
+            *index = y0 * self.width_lo + x0;
+            *fx = f;
+        }
+        let mut acc = [[0.0f32; LANES]; 3];
+        let mut wsum = [0.0f32; LANES];
+        // The taps of `at` in its order: (index offset, right column, row weight).
+        let taps = [
+            (0, false, 1.0 - fy),
+            (x_step, true, 1.0 - fy),
+            (y_step, false, fy),
+            (y_step + x_step, true, fy),
+        ];
+        for (offset, right, wy) in taps {
+            let range: Lane =
+                std::array::from_fn(|k| self.range.at(g[k] - self.guide_lo[index[k] + offset]));
+            for k in 0..LANES {
+                let j = index[k] + offset;
+                let spatial = if right {
+                    fx[k] * wy
+                } else {
+                    (1.0 - fx[k]) * wy
+                };
+                let wgt = spatial * range[k] * (self.confidence[j] + 0.05) + 1e-9;
+                let p = self.planes[j];
+                acc[0][k] += p.x * wgt;
+                acc[1][k] += p.y * wgt;
+                acc[2][k] += p.z * wgt;
+                wsum[k] += wgt;
+            }
+        }
+        std::array::from_fn(|k| {
+            let p = Vec3::new(
+                acc[0][k] / wsum[k],
+                acc[1][k] / wsum[k],
+                acc[2][k] / wsum[k],
+            );
+            planar_depth(p, Vec3::new(ray_x[k], ray_y, 1.0))
+        })
+    }
 }
 
 /// Upsamples per-pixel planes and confidence by an integer `factor`, guided by `guide_hi`
@@ -168,10 +222,17 @@ pub fn upsample_depth(
         .enumerate()
         .for_each(|(yh, (row, px))| {
             let ray_y = k.ray(0.0, yh as f64).y as f32;
-            for (xh, (d, c)) in row.iter_mut().zip(px.chunks_exact(3)).enumerate() {
-                let g = super::features::luma(image::Rgb::from_slice(c));
-                let (p, _) = blender.at(xh, yh, g);
-                *d = planar_depth(p, Vec3::new(ray_x[xh], ray_y, 1.0));
+            let guide =
+                |xh: usize| super::features::luma(image::Rgb::from_slice(&px[3 * xh..3 * xh + 3]));
+            let lanes_end = wh - wh % LANES;
+            for xh in (0..lanes_end).step_by(LANES) {
+                let g: Lane = std::array::from_fn(|k| guide(xh + k));
+                let rays: Lane = std::array::from_fn(|k| ray_x[xh + k]);
+                row[xh..xh + LANES].copy_from_slice(&blender.depths(xh, yh, &g, &rays, ray_y));
+            }
+            for xh in lanes_end..wh {
+                let (p, _) = blender.at(xh, yh, guide(xh));
+                row[xh] = planar_depth(p, Vec3::new(ray_x[xh], ray_y, 1.0));
             }
         });
     Raster::from_vec(wh as u32, hh as u32, out).expect("sizes from the image")
@@ -257,6 +318,41 @@ mod tests {
         let fused = upsample_depth(&planes, &conf, &lo, &rgb, &k, 4, 10.0);
         for (a, b) in fused.as_slice().iter().zip(expected.as_slice()) {
             assert!((a - b).abs() <= 1e-4 * b.max(1.0), "{a} vs {b}");
+        }
+    }
+
+    #[test]
+    fn lane_depths_equal_the_one_pixel_blend() {
+        // 30 columns: three lane blocks and a tail of six pixels on the one-pixel path.
+        let planes: Vec<Vec3> = (0..48)
+            .map(|i| {
+                Vec3::new(
+                    0.02 * (i % 7) as f32,
+                    -0.01 * (i / 8) as f32,
+                    -0.2 - 0.03 * i as f32,
+                )
+            })
+            .collect();
+        let conf: Vec<f32> = (0..48).map(|i| (i % 4) as f32 * 0.3).collect();
+        let lo = Raster::from_fn(8, 6, |x, y| (x * 31 + y * 11) as f32);
+        let rgb = image::RgbImage::from_fn(30, 24, |x, y| {
+            image::Rgb([(x * 9) as u8, (y * 10) as u8, 77])
+        });
+        let k = Intrinsics::new(30.0, 30.0, 14.5, 11.5, 30, 24).unwrap();
+        let depth = upsample_depth(&planes, &conf, &lo, &rgb, &k, 4, 10.0);
+        let blender = Blender::new(&planes, &conf, &lo, (30, 24), 4, 10.0);
+        for y in 0..24 {
+            for x in 0..30 {
+                let g = super::super::features::luma(rgb.get_pixel(x, y));
+                let (p, _) = blender.at(x as usize, y as usize, g);
+                let ray = k.ray(f64::from(x), f64::from(y)).as_vec3();
+                let expected = planar_depth(p, Vec3::new(ray.x, ray.y, 1.0));
+                assert_eq!(
+                    depth.get(x, y).to_bits(),
+                    expected.to_bits(),
+                    "pixel ({x}, {y})"
+                );
+            }
         }
     }
 
