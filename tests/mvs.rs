@@ -96,7 +96,7 @@ fn the_dense_sweep_agrees_with_the_direct_homography_warp_at_every_level() {
     let (ft, fs) = (compute(&t, 4, 3.0), compute(&s, 4, 3.0));
     let rel = Pose::src_from_tgt(&s.world_from_cam, &t.world_from_cam);
     let levels = InverseDepthLevels::new(0.3, 12.0, 48);
-    let curves = cost_curves(&ft, &[SourceWarp::new(&ft, &fs, &rel)], levels);
+    let curves = cost_curves(&ft, &[SourceWarp::new(&ft, &fs, &rel)], levels, Vec::new());
     let mut compared = 0;
     for (u, v) in [(10u32, 10u32), (80, 60), (150, 100), (40, 90)] {
         for level in [0usize, 7, 20, 47] {

@@ -147,12 +147,13 @@ impl CostCurves {
     }
 
     /// Averages `factor × factor` blocks of pixels (valid levels only), for the coarse volume.
-    pub fn pooled(&self, factor: u32) -> CostCurves {
+    /// `storage` is a buffer to reuse (any length and content; every cost is written).
+    pub fn pooled(&self, factor: u32, storage: Vec<f32>) -> CostCurves {
         let f = factor.max(1) as usize;
         let (w, h) = (self.width as usize / f, self.height as usize / f);
         let l = self.levels.count;
         let sw = self.width as usize;
-        let mut data = vec![INVALID_COST; w * h * l];
+        let mut data = reuse(storage, w * h * l);
         data.par_chunks_mut(w * l).enumerate().for_each(|(y, row)| {
             // Whole curves are added level-wise (contiguous, so the loops vectorise).
             let (mut acc, mut n) = (vec![0.0f32; l], vec![0.0f32; l]);
@@ -231,11 +232,23 @@ fn combine(costs: &[f32]) -> f32 {
 /// Most source views a target may use at once.
 pub const MAX_SOURCES: usize = 8;
 
-/// Cost curves of the target against the warped sources (at most [`MAX_SOURCES`]).
+/// `storage` resized to `len` costs, its allocation kept: a stream reuses the previous frame's
+/// curves instead of allocating several MB per frame, which the system allocator hands back to the
+/// kernel and page-faults in again (the MVS bench with 2 sources: 29.1 ms allocating, 23.5-24.9
+/// ms reusing, 21.3 ms with glibc's trimming turned off).
+fn reuse(mut storage: Vec<f32>, len: usize) -> Vec<f32> {
+    storage.clear();
+    storage.resize(len, INVALID_COST);
+    storage
+}
+
+/// Cost curves of the target against the warped sources (at most [`MAX_SOURCES`]). `storage` is a
+/// buffer to reuse (any length and content; every cost is written).
 pub fn cost_curves(
     target: &FrameFeatures,
     sources: &[SourceWarp],
     levels: InverseDepthLevels,
+    storage: Vec<f32>,
 ) -> CostCurves {
     let (w, h) = (
         target.descriptor.width() as usize,
@@ -243,7 +256,7 @@ pub fn cost_curves(
     );
     let l = levels.count;
     let sources = &sources[..sources.len().min(MAX_SOURCES)];
-    let mut data = vec![INVALID_COST; w * h * l];
+    let mut data = reuse(storage, w * h * l);
     data.par_chunks_mut(w * l).enumerate().for_each(|(v, row)| {
         let zt = target.descriptor.row(v as u32);
         // Per-source costs of one pixel along all levels (∞ = not in view), and the combination's

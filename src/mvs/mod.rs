@@ -35,7 +35,7 @@ use glam::Vec3;
 use hypotheses::{Hypotheses, HypothesisConfig};
 use refine::RefineConfig;
 use serde::{Deserialize, Serialize};
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
 /// Why plane MVS could not run on a frame.
@@ -276,7 +276,12 @@ pub struct SweepMatcher {
     config: MvsConfig,
     hypotheses: Vec<Vec3>,
     cache: FeatureCache,
+    /// The cost-curve buffers of finished estimates, reused by the next ([`cost::cost_curves`]).
+    spare_curves: Mutex<Vec<Vec<f32>>>,
 }
+
+/// Spare curve buffers kept: the working-resolution and the pooled curves of one estimate.
+const SPARE_CURVES: usize = 2;
 
 fn ms_since(t: Instant) -> f64 {
     t.elapsed().as_secs_f64() * 1e3
@@ -300,7 +305,26 @@ impl SweepMatcher {
             config,
             hypotheses,
             cache: FeatureCache::new(config.feature_cache),
+            spare_curves: Mutex::new(Vec::new()),
         })
+    }
+
+    /// A spare curve buffer, or a new empty one.
+    fn take_spare(&self) -> Vec<f32> {
+        self.spare_curves
+            .lock()
+            .ok()
+            .and_then(|mut spare| spare.pop())
+            .unwrap_or_default()
+    }
+
+    /// Keeps `buffer` for a later estimate (up to [`SPARE_CURVES`]).
+    fn give_spare(&self, buffer: Vec<f32>) {
+        if let Ok(mut spare) = self.spare_curves.lock()
+            && spare.len() < SPARE_CURVES
+        {
+            spare.push(buffer);
+        }
     }
 
     /// The settings.
@@ -381,8 +405,8 @@ impl Matcher for SweepMatcher {
                 )
             })
             .collect();
-        let curves = cost::cost_curves(&tf, &warps, self.levels());
-        let mut pooled = curves.pooled(cfg.volume_pool);
+        let curves = cost::cost_curves(&tf, &warps, self.levels(), self.take_spare());
+        let mut pooled = curves.pooled(cfg.volume_pool, self.take_spare());
         pooled.fill_unseen_with_mean();
         timings.cost_volume_ms = ms_since(t);
 
@@ -407,6 +431,8 @@ impl Matcher for SweepMatcher {
             cfg.temperature,
         );
         timings.aggregation_ms = ms_since(t);
+        // Given back in the order they are taken again (largest last), so each keeps its size.
+        self.give_spare(pooled.data);
 
         // 4. Refinement at working resolution, initialised by upsampling the coarse planes.
         let t = Instant::now();
@@ -437,6 +463,7 @@ impl Matcher for SweepMatcher {
             &cfg.refine,
         );
         timings.refinement_ms = ms_since(t);
+        self.give_spare(curves.data);
 
         // 5. Upsampling to full resolution and pixel-planar depth.
         let t = Instant::now();
