@@ -335,20 +335,40 @@ fn sweep_pixel(src: &SourceWarp, base: Vec3, step_vec: Vec3, z: f32, out: &mut [
     }
 }
 
-/// The truncated |Δz| of one sample at the homogeneous source position `y`, ∞ out of view (the
-/// single-sample form of [`sweep_pixel`]).
+/// The truncated |Δz| of up to [`SWEEP_CHUNK`] samples of one target pixel (descriptor `z`) in one
+/// source, at the homogeneous source positions `ax + b·s` for the inverse depths `s`; ∞ out of
+/// view. The positions, masks and indices are computed for a full chunk in loops of fixed length
+/// that vectorise (padding lanes are discarded), then the descriptor is read.
 #[inline]
-fn sample_cost(src: &SourceWarp, y: Vec3, z: f32) -> f32 {
-    if y.z <= 1e-6 {
-        return f32::INFINITY;
+fn sample_costs(src: &SourceWarp, ax: Vec3, z: f32, s: &[f32], out: &mut [f32]) {
+    let d = src.features.descriptor.as_slice();
+    let (w, h) = (
+        src.features.descriptor.width() as usize,
+        src.features.descriptor.height() as usize,
+    );
+    let (wm1, hm1) = ((w - 1) as f32, (h - 1) as f32);
+    let mut index = [0usize; SWEEP_CHUNK];
+    let mut frac = [(0.0f32, 0.0f32); SWEEP_CHUNK];
+    let mut inside = [false; SWEEP_CHUNK];
+    for k in 0..SWEEP_CHUNK {
+        let y = ax + src.b * s.get(k).copied().unwrap_or(0.0);
+        let (xs, ys) = (y.x / y.z, y.y / y.z);
+        let seen = (y.z > 1e-6) & (xs >= 0.0) & (ys >= 0.0) & (xs < wm1) & (ys < hm1);
+        let (xs, ys) = if seen { (xs, ys) } else { (0.0, 0.0) };
+        let (x0, y0) = (xs as usize, ys as usize);
+        frac[k] = (xs - x0 as f32, ys - y0 as f32);
+        index[k] = y0 * w + x0;
+        inside[k] = seen;
     }
-    let d = &src.features.descriptor;
-    let (wm1, hm1) = ((d.width() - 1) as f32, (d.height() - 1) as f32);
-    let (xs, ys) = (y.x / y.z, y.y / y.z);
-    if !(xs >= 0.0 && ys >= 0.0 && xs < wm1 && ys < hm1) {
-        return f32::INFINITY;
+    for (k, o) in out.iter_mut().enumerate() {
+        let (i, (fx, fy)) = (index[k], frac[k]);
+        // One bounds check for the 2×2 neighbourhood.
+        let q = &d[i..i + w + 2];
+        let top = q[0] + fx * (q[1] - q[0]);
+        let bottom = q[w] + fx * (q[w + 1] - q[w]);
+        let cost = (z - (top + fy * (bottom - top))).abs().min(TRUNCATION);
+        *o = if inside[k] { cost } else { f32::INFINITY };
     }
-    bilinear(d, xs, ys).map_or(f32::INFINITY, |zs| (z - zs).abs().min(TRUNCATION))
 }
 
 /// [`combine`] level by level: `per_source` holds each source's curve (`[source][level]`, ∞ = not in
@@ -406,12 +426,17 @@ pub fn pixel_costs(
     for (a, src) in ax.iter_mut().zip(sources) {
         *a = src.a * x;
     }
-    for (o, &sk) in out.iter_mut().zip(s) {
-        let mut costs = [f32::INFINITY; MAX_SOURCES];
-        for ((c, src), a) in costs.iter_mut().zip(sources).zip(&ax) {
-            *c = sample_cost(src, *a + src.b * sk, z);
+    // Chunks of depths: every source's costs `[source][depth]`, then their level-wise combination.
+    let mut per_source = [f32::INFINITY; MAX_SOURCES * SWEEP_CHUNK];
+    let mut scratch = [[0.0f32; SWEEP_CHUNK]; 3];
+    for (s, out) in s.chunks(SWEEP_CHUNK).zip(out.chunks_mut(SWEEP_CHUNK)) {
+        let n = s.len();
+        let costs = &mut per_source[..sources.len() * n];
+        for ((src, a), costs) in sources.iter().zip(&ax).zip(costs.chunks_exact_mut(n)) {
+            sample_costs(src, *a, z, s, costs);
         }
-        *o = combine(&costs[..sources.len()]);
+        let [best, acc, count] = &mut scratch;
+        combine_levels(costs, &mut best[..n], &mut acc[..n], &mut count[..n], out);
     }
 }
 
@@ -448,6 +473,7 @@ pub fn reference_plane_cost(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::geometry::Intrinsics;
 
     #[test]
     fn bilinear_by_hand_and_out_of_view() {
@@ -457,6 +483,59 @@ mod tests {
         assert_eq!(bilinear(&r, 0.25, 0.0), Some(0.25));
         assert_eq!(bilinear(&r, -0.01, 0.0), None);
         assert_eq!(bilinear(&r, 0.0, 1.01), None);
+    }
+
+    #[test]
+    fn pixel_costs_equal_the_one_sample_oracle() {
+        // Two sources (one shifted sideways, one forwards), nine depths (a full chunk and one
+        // more), pixels whose samples leave the view at some depths.
+        let k = Intrinsics::new(20.0, 20.0, 11.5, 7.5, 24, 16).unwrap();
+        let features = |id: u64, shift: usize| FrameFeatures {
+            frame_id: id,
+            intrinsics: k,
+            grey: Raster::filled(24, 16, 100.0),
+            descriptor: Raster::from_fn(24, 16, |x, y| {
+                (((x as usize + shift) * 7 + y as usize * 3) % 11) as f32 * 0.2 - 1.0
+            }),
+        };
+        let (target, left, ahead) = (features(0, 0), features(1, 2), features(2, 5));
+        let pose = |t: glam::DVec3| Pose::new(glam::DMat3::IDENTITY, t).unwrap();
+        let warps = [
+            SourceWarp::new(&target, &left, &pose(glam::DVec3::new(-0.1, 0.0, 0.0))),
+            SourceWarp::new(&target, &ahead, &pose(glam::DVec3::new(0.02, 0.01, -0.08))),
+        ];
+        let depths = [0.1f32, 0.3, 0.7, 1.2, 2.0, 3.5, 5.0, 9.0, -0.5];
+        let oracle = |src: &SourceWarp, y: Vec3, z: f32| -> f32 {
+            if y.z <= 1e-6 {
+                return f32::INFINITY;
+            }
+            let d = &src.features.descriptor;
+            let (xs, ys) = (y.x / y.z, y.y / y.z);
+            if !(xs >= 0.0 && ys >= 0.0 && xs < 23.0 && ys < 15.0) {
+                return f32::INFINITY;
+            }
+            bilinear(d, xs, ys).map_or(f32::INFINITY, |zs| (z - zs).abs().min(TRUNCATION))
+        };
+        let mut unseen = 0;
+        for index in [0usize, 5, 100, 200, 383] {
+            let mut out = [0.0f32; 9];
+            pixel_costs(&target, &warps, index, &depths, &mut out);
+            let (u, v) = ((index % 24) as f32, (index / 24) as f32);
+            let z = target.descriptor.as_slice()[index];
+            for (&s, &got) in depths.iter().zip(&out) {
+                let costs = warps
+                    .iter()
+                    .map(|w| oracle(w, w.a * Vec3::new(u, v, 1.0) + w.b * s, z));
+                let costs: Vec<f32> = costs.collect();
+                unseen += costs.iter().filter(|c| c.is_infinite()).count();
+                assert_eq!(
+                    got.to_bits(),
+                    combine(&costs).to_bits(),
+                    "pixel {index}, s {s}"
+                );
+            }
+        }
+        assert!(unseen > 0, "some samples leave the view");
     }
 
     #[test]
