@@ -295,80 +295,90 @@ pub fn cost_curves(
 /// Levels processed together by [`sweep_pixel`]: one AVX register of positions.
 const SWEEP_CHUNK: usize = 8;
 
-/// One target pixel against one source along the levels: `y = base + ℓ·step_vec`, the source
-/// descriptor sampled bilinearly at `(y₀, y₁)/y₂` (strictly inside the image), truncated |Δz|, ∞ out
-/// of view. Per chunk of levels the positions, in-view masks and indices are computed in a loop of
-/// fixed length that vectorises (out-of-view samples read a clamped in-bounds position and are
-/// discarded, since the view border is data-dependent), then the samples are read.
-#[inline]
-fn sweep_pixel(src: &SourceWarp, base: Vec3, step_vec: Vec3, z: f32, out: &mut [f32]) {
-    let d = src.features.descriptor.as_slice();
-    let (w, h) = (
-        src.features.descriptor.width() as usize,
-        src.features.descriptor.height() as usize,
-    );
-    let (wm1, hm1) = ((w - 1) as f32, (h - 1) as f32);
-    for (c, chunk) in out.chunks_mut(SWEEP_CHUNK).enumerate() {
-        let mut index = [0usize; SWEEP_CHUNK];
-        let mut frac = [(0.0f32, 0.0f32); SWEEP_CHUNK];
-        let mut inside = [false; SWEEP_CHUNK];
-        for k in 0..SWEEP_CHUNK {
-            let y = base + step_vec * (c * SWEEP_CHUNK + k) as f32;
-            let inv = 1.0 / y.z;
-            let (xs, ys) = (y.x * inv, y.y * inv);
-            let seen = y.z > 1e-6 && xs >= 0.0 && ys >= 0.0 && xs < wm1 && ys < hm1;
-            let (xs, ys) = if seen { (xs, ys) } else { (0.0, 0.0) };
-            let (x0, y0) = (xs as i32, ys as i32);
-            frac[k] = (xs - x0 as f32, ys - y0 as f32);
-            index[k] = (y0 as usize) * w + x0 as usize;
-            inside[k] = seen;
-        }
-        for (k, o) in chunk.iter_mut().enumerate() {
-            let (i, (fx, fy)) = (index[k], frac[k]);
+/// Where one chunk of samples reads a source's descriptor: per sample the index of its 2×2
+/// neighbourhood, the bilinear fractions and whether it is in view. Filled in a loop of fixed
+/// length that vectorises (out-of-view samples read a clamped in-bounds position and are discarded,
+/// since the view border is data-dependent), then read.
+#[derive(Default)]
+struct SampleChunk {
+    index: [usize; SWEEP_CHUNK],
+    frac: [(f32, f32); SWEEP_CHUNK],
+    inside: [bool; SWEEP_CHUNK],
+}
+
+impl SampleChunk {
+    /// Sample `k` at source pixel `(xs, ys)` of a `w`-wide descriptor, in view when `ahead` (the
+    /// point is in front of the source) and strictly inside `[0, wm1) × [0, hm1)`.
+    #[inline]
+    fn set(
+        &mut self,
+        k: usize,
+        ahead: bool,
+        (xs, ys): (f32, f32),
+        w: usize,
+        (wm1, hm1): (f32, f32),
+    ) {
+        let seen = ahead & (xs >= 0.0) & (ys >= 0.0) & (xs < wm1) & (ys < hm1);
+        let (xs, ys) = if seen { (xs, ys) } else { (0.0, 0.0) };
+        // Through i32, which converts a vector at a time (f32 to usize does not).
+        let (x0, y0) = (xs as i32, ys as i32);
+        self.frac[k] = (xs - x0 as f32, ys - y0 as f32);
+        self.index[k] = y0 as usize * w + x0 as usize;
+        self.inside[k] = seen;
+    }
+
+    /// The truncated |Δz| of the first `out.len()` samples against target descriptor `z`, ∞ out
+    /// of view; `d` is the `w`-wide descriptor.
+    #[inline]
+    fn costs(&self, d: &[f32], w: usize, z: f32, out: &mut [f32]) {
+        for (k, o) in out.iter_mut().enumerate() {
+            let (i, (fx, fy)) = (self.index[k], self.frac[k]);
             // One bounds check for the 2×2 neighbourhood.
             let q = &d[i..i + w + 2];
             let top = q[0] + fx * (q[1] - q[0]);
             let bottom = q[w] + fx * (q[w + 1] - q[w]);
             let cost = (z - (top + fy * (bottom - top))).abs().min(TRUNCATION);
-            *o = if inside[k] { cost } else { f32::INFINITY };
+            *o = if self.inside[k] { cost } else { f32::INFINITY };
         }
+    }
+}
+
+/// A source's descriptor as a slice, its width and the in-view bounds `(w − 1, h − 1)`.
+fn descriptor_of<'d>(src: &SourceWarp<'d>) -> (&'d [f32], usize, (f32, f32)) {
+    let d = &src.features.descriptor;
+    let (w, h) = (d.width() as usize, d.height() as usize);
+    (d.as_slice(), w, ((w - 1) as f32, (h - 1) as f32))
+}
+
+/// One target pixel against one source along the levels: `y = base + ℓ·step_vec`, the source
+/// descriptor sampled bilinearly at `(y₀, y₁)/y₂` (strictly inside the image), truncated |Δz|, ∞ out
+/// of view, a [`SampleChunk`] of levels at a time.
+#[inline]
+fn sweep_pixel(src: &SourceWarp, base: Vec3, step_vec: Vec3, z: f32, out: &mut [f32]) {
+    let (d, w, bounds) = descriptor_of(src);
+    let mut chunk = SampleChunk::default();
+    for (c, out) in out.chunks_mut(SWEEP_CHUNK).enumerate() {
+        for k in 0..SWEEP_CHUNK {
+            let y = base + step_vec * (c * SWEEP_CHUNK + k) as f32;
+            let inv = 1.0 / y.z;
+            chunk.set(k, y.z > 1e-6, (y.x * inv, y.y * inv), w, bounds);
+        }
+        chunk.costs(d, w, z, out);
     }
 }
 
 /// The truncated |Δz| of up to [`SWEEP_CHUNK`] samples of one target pixel (descriptor `z`) in one
 /// source, at the homogeneous source positions `ax + b·s` for the inverse depths `s`; ∞ out of
-/// view. The positions, masks and indices are computed for a full chunk in loops of fixed length
-/// that vectorise (padding lanes are discarded), then the descriptor is read.
+/// view. A full [`SampleChunk`] is located (padding lanes are discarded), then read.
 #[inline]
 fn sample_costs(src: &SourceWarp, ax: Vec3, z: f32, s: &[f32], out: &mut [f32]) {
-    let d = src.features.descriptor.as_slice();
-    let (w, h) = (
-        src.features.descriptor.width() as usize,
-        src.features.descriptor.height() as usize,
-    );
-    let (wm1, hm1) = ((w - 1) as f32, (h - 1) as f32);
-    let mut index = [0usize; SWEEP_CHUNK];
-    let mut frac = [(0.0f32, 0.0f32); SWEEP_CHUNK];
-    let mut inside = [false; SWEEP_CHUNK];
+    let (d, w, bounds) = descriptor_of(src);
+    let mut chunk = SampleChunk::default();
     for k in 0..SWEEP_CHUNK {
         let y = ax + src.b * s.get(k).copied().unwrap_or(0.0);
-        let (xs, ys) = (y.x / y.z, y.y / y.z);
-        let seen = (y.z > 1e-6) & (xs >= 0.0) & (ys >= 0.0) & (xs < wm1) & (ys < hm1);
-        let (xs, ys) = if seen { (xs, ys) } else { (0.0, 0.0) };
-        let (x0, y0) = (xs as usize, ys as usize);
-        frac[k] = (xs - x0 as f32, ys - y0 as f32);
-        index[k] = y0 * w + x0;
-        inside[k] = seen;
+        chunk.set(k, y.z > 1e-6, (y.x / y.z, y.y / y.z), w, bounds);
     }
-    for (k, o) in out.iter_mut().enumerate() {
-        let (i, (fx, fy)) = (index[k], frac[k]);
-        // One bounds check for the 2×2 neighbourhood.
-        let q = &d[i..i + w + 2];
-        let top = q[0] + fx * (q[1] - q[0]);
-        let bottom = q[w] + fx * (q[w + 1] - q[w]);
-        let cost = (z - (top + fy * (bottom - top))).abs().min(TRUNCATION);
-        *o = if inside[k] { cost } else { f32::INFINITY };
-    }
+    chunk.costs(d, w, z, out);
 }
 
 /// [`combine`] level by level: `per_source` holds each source's curve (`[source][level]`, ∞ = not in
