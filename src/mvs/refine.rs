@@ -244,16 +244,8 @@ fn fit_local_planes(
     gamma: f32,
 ) {
     let w = guide.width() as usize;
-    let fit = LocalFit {
-        width: w,
-        height: guide.height() as usize,
-        guide: guide.as_slice(),
-        inv: planes.iter().zip(rays).map(|(p, r)| -p.dot(*r)).collect(),
-        ray_x: rays.iter().map(|r| r.x).collect(),
-        ray_y: rays.iter().map(|r| r.y).collect(),
-        ray_z: rays.iter().map(|r| r.z).collect(),
-        weight: super::upsample::RangeWeights::new(gamma),
-    };
+    let inv = planes.iter().zip(rays).map(|(p, r)| -p.dot(*r)).collect();
+    let fit = LocalFit::new(guide, inv, rays, gamma);
     let reach = FIT_RADIUS as usize;
     let mut fitted = planes.to_vec();
     fitted.par_chunks_mut(w).enumerate().for_each(|(y, row)| {
@@ -263,11 +255,11 @@ fn fit_local_planes(
             if x >= reach && x + LANES + reach <= w {
                 let sums = fit.sums_of_lanes(i);
                 for (k, sums) in sums.iter().enumerate() {
-                    row[x + k] = fit.solve(sums, i + k, planes[i + k], rays[i + k]);
+                    row[x + k] = fit.solve(sums, i + k, planes[i + k]);
                 }
                 x += LANES;
             } else {
-                row[x] = fit.solve(&fit.sums(i), i, planes[i], rays[i]);
+                row[x] = fit.solve(&fit.sums(i), i, planes[i]);
                 x += 1;
             }
         }
@@ -311,7 +303,27 @@ impl FitSums {
     }
 }
 
-impl LocalFit<'_> {
+impl<'g> LocalFit<'g> {
+    /// The fit over `guide`'s grid with inverse depths `inv` and `rays` (both row-major on the
+    /// grid) and range scale `gamma` (grey levels).
+    fn new(
+        guide: &'g crate::raster::Raster<f32>,
+        inv: Vec<f32>,
+        rays: &[Vec3],
+        gamma: f32,
+    ) -> Self {
+        Self {
+            width: guide.width() as usize,
+            height: guide.height() as usize,
+            guide: guide.as_slice(),
+            inv,
+            ray_x: rays.iter().map(|r| r.x).collect(),
+            ray_y: rays.iter().map(|r| r.y).collect(),
+            ray_z: rays.iter().map(|r| r.z).collect(),
+            weight: super::upsample::RangeWeights::new(gamma),
+        }
+    }
+
     /// Whether a neighbour of inverse depth `s` lies on the surface of a centre of inverse depth
     /// `s0`.
     #[inline]
@@ -404,7 +416,7 @@ impl LocalFit<'_> {
 
     /// Centre `i`'s fitted plane scaled to its own inverse depth, or its current plane `p` where
     /// the fit is undetermined (too few neighbours, singular, or behind the camera).
-    fn solve(&self, sums: &FitSums, i: usize, p: Vec3, ray: Vec3) -> Vec3 {
+    fn solve(&self, sums: &FitSums, i: usize, p: Vec3) -> Vec3 {
         let s0 = self.inv[i];
         if s0 <= 0.0 || sums.n < 8 {
             return p;
@@ -414,7 +426,7 @@ impl LocalFit<'_> {
             return p;
         }
         let fitted = m.inverse() * Vec3::from_array(sums.b);
-        let sp = -fitted.dot(ray);
+        let sp = -fitted.dot(Vec3::new(self.ray_x[i], self.ray_y[i], self.ray_z[i]));
         if !(sp > 0.0 && fitted.is_finite()) {
             return p;
         }
@@ -441,17 +453,10 @@ mod tests {
                 _ => 0.9,
             })
             .collect();
-        let guide: Vec<f32> = (0..w * h).map(|i| ((i * 37) % 91) as f32).collect();
-        let fit = LocalFit {
-            width: w,
-            height: h,
-            guide: &guide,
-            inv,
-            ray_x: rays.iter().map(|r| r.x).collect(),
-            ray_y: rays.iter().map(|r| r.y).collect(),
-            ray_z: rays.iter().map(|r| r.z).collect(),
-            weight: crate::mvs::upsample::RangeWeights::new(25.0),
-        };
+        let guide = crate::raster::Raster::from_fn(w as u32, h as u32, |x, y| {
+            ((((y as usize) * w + x as usize) * 37) % 91) as f32
+        });
+        let fit = LocalFit::new(&guide, inv, &rays, 25.0);
         let reach = FIT_RADIUS as usize;
         let mut checked = 0;
         for y in 0..h {

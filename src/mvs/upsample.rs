@@ -291,9 +291,8 @@ mod tests {
         assert!((d.get(3, 7) - expected).abs() < 1e-5);
     }
 
-    #[test]
-    fn fused_depth_upsampling_matches_planes_then_depth() {
-        // Varying planes and confidences, a colour image whose luma is the guide.
+    /// Varying planes, confidences (zeros included) and guide on an 8×6 low-resolution grid.
+    fn varied_low_resolution() -> (Vec<Vec3>, Vec<f32>, Raster<f32>) {
         let planes: Vec<Vec3> = (0..48)
             .map(|i| {
                 Vec3::new(
@@ -305,6 +304,13 @@ mod tests {
             .collect();
         let conf: Vec<f32> = (0..48).map(|i| (i % 5) as f32 * 0.2).collect();
         let lo = Raster::from_fn(8, 6, |x, y| (x * 30 + y * 7) as f32);
+        (planes, conf, lo)
+    }
+
+    #[test]
+    fn fused_depth_upsampling_matches_planes_then_depth() {
+        // Varying planes and confidences, a colour image whose luma is the guide.
+        let (planes, conf, lo) = varied_low_resolution();
         let rgb = image::RgbImage::from_fn(32, 24, |x, y| {
             let v = ((x * 8 + y * 2) % 256) as u8;
             image::Rgb([v, v, v])
@@ -324,17 +330,7 @@ mod tests {
     #[test]
     fn lane_depths_equal_the_one_pixel_blend() {
         // 30 columns: three lane blocks and a tail of six pixels on the one-pixel path.
-        let planes: Vec<Vec3> = (0..48)
-            .map(|i| {
-                Vec3::new(
-                    0.02 * (i % 7) as f32,
-                    -0.01 * (i / 8) as f32,
-                    -0.2 - 0.03 * i as f32,
-                )
-            })
-            .collect();
-        let conf: Vec<f32> = (0..48).map(|i| (i % 4) as f32 * 0.3).collect();
-        let lo = Raster::from_fn(8, 6, |x, y| (x * 31 + y * 11) as f32);
+        let (planes, conf, lo) = varied_low_resolution();
         let rgb = image::RgbImage::from_fn(30, 24, |x, y| {
             image::Rgb([(x * 9) as u8, (y * 10) as u8, 77])
         });
