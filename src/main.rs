@@ -361,6 +361,21 @@ fn progress_bar(len: Option<u64>, quiet: bool) -> indicatif::ProgressBar {
     }
 }
 
+/// One table line per label of an AbsRel breakdown: its pixels and its shares of AbsRel.
+fn print_abs_rel_shares(title: &str, shares: &[planemvs::eval::runner::LabelledShare]) {
+    for s in shares {
+        let stitched = s
+            .stitched
+            .map_or(String::new(), |v| format!("  stitched {v:.4}"));
+        println!(
+            "{title:<17}{:<17} {:>5.1} % of pixels  pixel {:.4}{stitched}",
+            s.label,
+            100.0 * s.pixels,
+            s.pixel
+        );
+    }
+}
+
 fn print_stats(stats: &RunStats, extra: serde_json::Value, json: bool) -> Result<()> {
     if json {
         let mut v = serde_json::to_value(stats)?;
@@ -512,6 +527,11 @@ fn run(cli: Cli) -> Result<ExitCode> {
                         "depth (final)    AbsRel {:.3}  SqRel {:.3}  RMSE {:.3}  RMSE_log {:.3}  δ1 {:.3}  δ2 {:.3}  δ3 {:.3}",
                         d.abs_rel, d.sq_rel, d.rmse, d.rmse_log, d.delta1, d.delta2, d.delta3
                     );
+                }
+                let b = &report.abs_rel_breakdown;
+                print_abs_rel_shares("AbsRel by depth", &b.by_depth);
+                if let Some(by_class) = &b.by_class {
+                    print_abs_rel_shares("AbsRel by class", by_class);
                 }
                 if let Some(ap) = &report.plane_ap {
                     println!(

@@ -157,6 +157,21 @@ fn eval_stage_map_reports_the_map_object_on_the_bundled_synthetic_room() {
         "{m}"
     );
     assert!(v["plane_ap"].is_object() && v["depth_final"].is_object());
+    // AbsRel's shares per GT depth band and per GT class add up to the image-averaged AbsRel.
+    let breakdown = &v["abs_rel_breakdown"];
+    for list in ["by_depth", "by_class"] {
+        let shares = breakdown[list].as_array().expect("a list of shares");
+        assert!(shares.len() >= 2, "{list}: {breakdown}");
+        let sum = |key: &str| -> f64 { shares.iter().map(|s| s[key].as_f64().unwrap()).sum() };
+        assert!((sum("pixels") - 1.0).abs() < 1e-6, "{list}: {breakdown}");
+        for (key, depth) in [("pixel", "depth_pixel"), ("stitched", "depth_final")] {
+            let abs_rel = v[depth]["abs_rel"].as_f64().unwrap();
+            assert!(
+                (sum(key) - abs_rel).abs() < 1e-4 * abs_rel.max(1.0),
+                "{list} {key}: {v}"
+            );
+        }
+    }
     // Per GT plane: how often it was found, as shares of the images it appears in.
     let per_gt = v["plane_gt"].as_array().expect("per-GT-plane detections");
     assert!(!per_gt.is_empty(), "{v}");

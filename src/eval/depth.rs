@@ -129,6 +129,90 @@ impl DepthAccumulator {
     }
 }
 
+/// Where one image's AbsRel comes from, per label of a labelling of its pixels (GT class, depth
+/// band, …): entry `l` holds the valid pixels labelled `l` as a fraction of all valid pixels, and
+/// their `|gt − pred| / gt` summed and divided by all valid pixels, so that the shares add up to the
+/// image's AbsRel. Labels at or beyond `labels_count` are ignored (their pixels still count in the
+/// denominators). `None` when no pixel is valid.
+pub fn abs_rel_shares(
+    pred: &[f32],
+    gt: &[f32],
+    labels: &[u8],
+    labels_count: usize,
+) -> Option<Vec<AbsRelShare>> {
+    let mut shares = vec![AbsRelShare::default(); labels_count];
+    let mut n = 0usize;
+    for ((&p, &g), &l) in pred.iter().zip(gt).zip(labels) {
+        if g.is_nan() || g <= VALID_DEPTH_MIN {
+            continue;
+        }
+        n += 1;
+        let p = if p.is_nan() {
+            PRED_CLIP_M.0
+        } else {
+            p.clamp(PRED_CLIP_M.0, PRED_CLIP_M.1)
+        };
+        if let Some(s) = shares.get_mut(usize::from(l)) {
+            let (p, g) = (f64::from(p), f64::from(g));
+            s.pixels += 1.0;
+            s.abs_rel += (g - p).abs() / g;
+        }
+    }
+    if n == 0 {
+        return None;
+    }
+    let nf = n as f64;
+    for s in &mut shares {
+        s.pixels /= nf;
+        s.abs_rel /= nf;
+    }
+    Some(shares)
+}
+
+/// One label's part of an image's AbsRel (see [`abs_rel_shares`]); averaged over images by
+/// [`ShareAccumulator`].
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
+pub struct AbsRelShare {
+    /// Fraction of the valid pixels that carry the label.
+    pub pixels: f64,
+    /// The label's pixels' relative errors summed over all valid pixels: its part of AbsRel.
+    pub abs_rel: f64,
+}
+
+/// Averages [`abs_rel_shares`] over images.
+#[derive(Debug, Clone, Default)]
+pub struct ShareAccumulator {
+    sum: Vec<AbsRelShare>,
+    images: usize,
+}
+
+impl ShareAccumulator {
+    /// Adds one image (no-op for `None`).
+    pub fn add(&mut self, shares: Option<Vec<AbsRelShare>>) {
+        let Some(shares) = shares else { return };
+        if self.sum.len() < shares.len() {
+            self.sum.resize(shares.len(), AbsRelShare::default());
+        }
+        for (s, a) in self.sum.iter_mut().zip(&shares) {
+            s.pixels += a.pixels;
+            s.abs_rel += a.abs_rel;
+        }
+        self.images += 1;
+    }
+
+    /// The mean share per label over the images added (empty when none was).
+    pub fn mean(&self) -> Vec<AbsRelShare> {
+        let n = self.images.max(1) as f64;
+        self.sum
+            .iter()
+            .map(|s| AbsRelShare {
+                pixels: s.pixels / n,
+                abs_rel: s.abs_rel / n,
+            })
+            .collect()
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -179,5 +263,40 @@ mod tests {
         acc.add(None);
         assert_eq!(acc.images(), 2);
         assert!((acc.mean().abs_rel - 0.025).abs() < 1e-6);
+    }
+
+    #[test]
+    fn shares_add_up_to_abs_rel() {
+        // gt = [1, 2, 4, 0], pred = [1.1, 2, 3, 9], labels [0, 1, 1, 0]: 3 valid pixels;
+        // label 0 holds pixel 0 (error 0.1), label 1 pixels 1 and 2 (errors 0 and 0.25).
+        let (pred, gt) = ([1.1, 2.0, 3.0, 9.0], [1.0, 2.0, 4.0, 0.0]);
+        let s = abs_rel_shares(&pred, &gt, &[0, 1, 1, 0], 2).unwrap();
+        assert!((s[0].pixels - 1.0 / 3.0).abs() < 1e-9);
+        assert!((s[1].pixels - 2.0 / 3.0).abs() < 1e-9);
+        assert!((s[0].abs_rel - 0.1 / 3.0).abs() < 1e-7);
+        assert!((s[1].abs_rel - 0.25 / 3.0).abs() < 1e-7);
+        let total = depth_metrics(&pred, &gt, None).unwrap().abs_rel;
+        assert!((s[0].abs_rel + s[1].abs_rel - total).abs() < 1e-7);
+        // A label out of range keeps its pixel in the denominators only.
+        let s = abs_rel_shares(&pred, &gt, &[0, 5, 5, 0], 1).unwrap();
+        assert!((s[0].pixels - 1.0 / 3.0).abs() < 1e-9);
+        assert!(abs_rel_shares(&[1.0], &[0.0], &[0], 1).is_none());
+        let mut acc = ShareAccumulator::default();
+        acc.add(Some(vec![AbsRelShare {
+            pixels: 1.0,
+            abs_rel: 0.2,
+        }]));
+        acc.add(Some(vec![AbsRelShare {
+            pixels: 0.5,
+            abs_rel: 0.0,
+        }]));
+        acc.add(None);
+        assert_eq!(
+            acc.mean(),
+            vec![AbsRelShare {
+                pixels: 0.75,
+                abs_rel: 0.1
+            }]
+        );
     }
 }

@@ -16,7 +16,9 @@ pub mod runner;
 mod segmentation;
 mod semantic;
 
-pub use depth::{DepthAccumulator, DepthMetrics, depth_metrics};
+pub use depth::{
+    AbsRelShare, DepthAccumulator, DepthMetrics, ShareAccumulator, abs_rel_shares, depth_metrics,
+};
 pub use planes::{
     AP_DEPTH_THRESHOLDS_M, GtDetection, GtDetectionAccumulator, GtPlaneDetection, PlaneAp,
     PlaneApAccumulator, plane_ap_and_detections, plane_ap_image,

@@ -1,7 +1,7 @@
 //! Evaluation of a whole sequence: for each target frame with a source (the paper's rule), run the
 //! stages and score them against the ground truth the sequence has.
 
-use super::{DepthAccumulator, DepthMetrics, depth_metrics};
+use super::{DepthAccumulator, DepthMetrics, ShareAccumulator, abs_rel_shares, depth_metrics};
 use crate::dataset::{DatasetError, FrameSource};
 use crate::frame::PosedFrame;
 use crate::mvs::{Matcher, MvsConfig, MvsError, MvsTimings, SweepMatcher};
@@ -149,6 +149,106 @@ pub struct EvalReport {
     /// Mean fusion time per frame (observations + integration), ms (stage `map`).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub fuse_ms: Option<f64>,
+    /// Where AbsRel comes from: its shares per GT depth band and, with plane GT, per GT class.
+    pub abs_rel_breakdown: AbsRelBreakdown,
+}
+
+/// AbsRel split over labellings of the valid GT pixels; within each labelling the shares add up to
+/// the image-averaged AbsRel of `depth_pixel` (and of `depth_final` at stages `final` and `map`).
+#[derive(Debug, Clone, Serialize)]
+pub struct AbsRelBreakdown {
+    /// By GT depth, in the bands of [`DEPTH_BANDS_M`].
+    pub by_depth: Vec<LabelledShare>,
+    /// By GT semantic class (`unlabelled`: no GT plane, e.g. non-planar clutter or a synthetic
+    /// room's ceiling); only for sequences with plane GT.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub by_class: Option<Vec<LabelledShare>>,
+}
+
+/// One label's part of AbsRel, mean over images.
+#[derive(Debug, Clone, Serialize)]
+pub struct LabelledShare {
+    /// The label: a depth band such as `2-3 m`, or a class name.
+    pub label: String,
+    /// Fraction of the valid GT pixels that carry it.
+    pub pixels: f64,
+    /// Its share of the pixel-planar AbsRel.
+    pub pixel: f64,
+    /// Its share of the stitched AbsRel (stages `final` and `map`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub stitched: Option<f64>,
+}
+
+/// Upper ends of the GT depth bands of [`AbsRelBreakdown::by_depth`], metres; a last band holds
+/// everything beyond.
+pub const DEPTH_BANDS_M: [f32; 6] = [1.0, 2.0, 3.0, 4.0, 6.0, 8.0];
+
+/// The depth band of each pixel of `gt` (index into [`DEPTH_BANDS_M`], or its length beyond).
+fn depth_band_labels(gt: &[f32]) -> Vec<u8> {
+    gt.iter()
+        .map(|&d| DEPTH_BANDS_M.iter().take_while(|&&b| d >= b).count() as u8)
+        .collect()
+}
+
+/// The names of the depth bands.
+fn depth_band_names() -> Vec<String> {
+    let mut lower = 0.0;
+    let mut names = Vec::new();
+    for b in DEPTH_BANDS_M {
+        names.push(format!("{lower}-{b} m"));
+        lower = b;
+    }
+    names.push(format!(">{lower} m"));
+    names
+}
+
+/// The names of the GT semantic labels, by id.
+fn class_names() -> Vec<String> {
+    std::iter::once("unlabelled")
+        .chain(crate::classes::PlaneClass::ALL.iter().map(|c| c.name()))
+        .map(String::from)
+        .collect()
+}
+
+/// Pixel-planar and stitched shares over one labelling, accumulated over images.
+#[derive(Debug, Default)]
+struct LabelledShares {
+    pixel: ShareAccumulator,
+    stitched: ShareAccumulator,
+}
+
+impl LabelledShares {
+    fn add(
+        &mut self,
+        labels: &[u8],
+        count: usize,
+        gt: &[f32],
+        pixel: &[f32],
+        stitched: Option<&[f32]>,
+    ) {
+        self.pixel.add(abs_rel_shares(pixel, gt, labels, count));
+        if let Some(d) = stitched {
+            self.stitched.add(abs_rel_shares(d, gt, labels, count));
+        }
+    }
+
+    fn report(&self, names: &[String], with_stitched: bool) -> Vec<LabelledShare> {
+        let (pixel, stitched) = (self.pixel.mean(), self.stitched.mean());
+        names
+            .iter()
+            .enumerate()
+            .filter_map(|(i, name)| {
+                let p = pixel.get(i)?;
+                Some(LabelledShare {
+                    label: name.clone(),
+                    pixels: p.pixels,
+                    pixel: p.abs_rel,
+                    stitched: with_stitched.then(|| stitched.get(i).map_or(0.0, |s| s.abs_rel)),
+                })
+            })
+            .filter(|s| s.pixels > 0.0)
+            .collect()
+    }
 }
 
 /// Keeps recently decoded frames: sources are shared between neighbouring targets.
@@ -252,6 +352,9 @@ pub fn evaluate(
     let mut map_gt = source.world_planes().map(super::map::MapGroundTruth::new);
     let mut fuse_ms = 0.0;
     let mut failed = 0;
+    let mut by_depth = LabelledShares::default();
+    let mut by_class = LabelledShares::default();
+    let mut has_class_gt = false;
     let total = targets.len();
     for (done, (ti, si)) in targets.iter().enumerate() {
         store.evict_before(*ti);
@@ -270,12 +373,15 @@ pub fn evaluate(
         };
         match run() {
             Ok((target, out)) => {
+                let frame_gt = source.ground_truth(*ti).ok().flatten();
+                let mut stitched_depth = None;
                 if with_planes {
                     use crate::detect::Detector;
                     let t0 = std::time::Instant::now();
                     let det = detector.detect(&target);
                     let rec = reconstructor.reconstruct(&target, &det, &out);
                     detect_ms += t0.elapsed().as_secs_f64() * 1e3;
+                    stitched_depth = Some(rec.depth.clone());
                     if with_map {
                         let t1 = std::time::Instant::now();
                         let observations =
@@ -299,7 +405,7 @@ pub fn evaluate(
                             gt_depth.as_slice(),
                             None,
                         ));
-                        if let Ok(Some(gt)) = source.ground_truth(*ti) {
+                        if let Some(gt) = &frame_gt {
                             has_plane_gt = true;
                             if with_map && let Some(m) = map_gt.as_mut() {
                                 m.observe_frame(&target, &gt.instances, gt_depth);
@@ -355,6 +461,21 @@ pub fn evaluate(
                 }
                 if let Some(gt) = &target.depth {
                     acc.add(depth_metrics(out.depth.as_slice(), gt.as_slice(), None));
+                    let (gt, pixel) = (gt.as_slice(), out.depth.as_slice());
+                    let stitched = stitched_depth.as_ref().map(|d| d.as_slice());
+                    let bands = depth_band_labels(gt);
+                    by_depth.add(&bands, DEPTH_BANDS_M.len() + 1, gt, pixel, stitched);
+                    if let Some(g) = &frame_gt {
+                        has_class_gt = true;
+                        let classes = g.semantics.as_slice();
+                        by_class.add(
+                            classes,
+                            crate::classes::NUM_CLASSES + 1,
+                            gt,
+                            pixel,
+                            stitched,
+                        );
+                    }
                     if let Some(dir) = &options.dump_dir
                         && let Err(e) =
                             super::dump::write_depth_panel(dir, "frame", &target, &out.depth)
@@ -393,5 +514,9 @@ pub fn evaluate(
             .filter(|_| with_map)
             .map(|gt| super::map::evaluate_map(gt, &map)),
         fuse_ms: with_map.then(|| fuse_ms / n),
+        abs_rel_breakdown: AbsRelBreakdown {
+            by_depth: by_depth.report(&depth_band_names(), with_planes),
+            by_class: has_class_gt.then(|| by_class.report(&class_names(), with_planes)),
+        },
     })
 }
