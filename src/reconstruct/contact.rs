@@ -47,12 +47,14 @@ const LINE_MIN_SPREAD_M: f64 = 0.2;
 
 /// The camera-frame points where the region `mask` (on a grid with intrinsics `k_grid`, box
 /// `bbox` = `[x0, y0, x1, y1)`) meets neighbours of known plane: for each mask pixel with a
-/// 4-neighbour outside the mask for which `plane_at` gives a plane (`qᵀX = 1`), the ray through
-/// the midpoint of the two pixels intersected with that plane, where it lies ahead.
+/// 4-neighbour outside the mask, the first pixel in that direction, at most `max_gap` pixels past
+/// the neighbour and before the mask resumes, for which `plane_at` gives a plane (`qᵀX = 1`); the
+/// ray through the midpoint of the two pixels intersected with that plane, where it lies ahead.
 pub fn boundary_contacts(
     mask: &Raster<bool>,
     bbox: [u32; 4],
     k_grid: &Intrinsics,
+    max_gap: u32,
     plane_at: impl Fn(u32, u32) -> Option<DVec3>,
 ) -> Vec<DVec3> {
     let (w, h) = mask.size();
@@ -64,24 +66,28 @@ pub fn boundary_contacts(
                 continue;
             }
             for (dx, dy) in [(1i32, 0i32), (-1, 0), (0, 1), (0, -1)] {
-                let (xx, yy) = (x as i32 + dx, y as i32 + dy);
-                if xx < 0 || yy < 0 || xx >= w as i32 || yy >= h as i32 {
-                    continue;
-                }
-                let (xx, yy) = (xx as u32, yy as u32);
-                if *mask.get(xx, yy) {
-                    continue;
-                }
-                let Some(q) = plane_at(xx, yy) else {
-                    continue;
-                };
-                let r = k_grid.ray(
-                    f64::from(x) + 0.5 * f64::from(dx),
-                    f64::from(y) + 0.5 * f64::from(dy),
-                );
-                let s = q.dot(r);
-                if s > 0.0 {
-                    out.push(r / s);
+                for step in 1..=1 + max_gap as i32 {
+                    let (xx, yy) = (x as i32 + dx * step, y as i32 + dy * step);
+                    if xx < 0 || yy < 0 || xx >= w as i32 || yy >= h as i32 {
+                        break;
+                    }
+                    let (xx, yy) = (xx as u32, yy as u32);
+                    if *mask.get(xx, yy) {
+                        break;
+                    }
+                    let Some(q) = plane_at(xx, yy) else {
+                        continue;
+                    };
+                    let half = 0.5 * f64::from(step);
+                    let r = k_grid.ray(
+                        f64::from(x) + half * f64::from(dx),
+                        f64::from(y) + half * f64::from(dy),
+                    );
+                    let s = q.dot(r);
+                    if s > 0.0 {
+                        out.push(r / s);
+                    }
+                    break;
                 }
             }
         }
@@ -89,8 +95,17 @@ pub fn boundary_contacts(
     out
 }
 
+/// A region meets the floor across at most this many grid pixels of neither (a thin strip of
+/// blended edge colour segmented on its own). Seed-7 frame 250: a blank wall met the floor along a
+/// clean diagonal, all of it across a one-pixel strip, and found its contacts only beside a table
+/// (stitched AbsRel of that frame 0.31 → 0.02). Full 300-frame rooms, seeds 5 / 1 / 3 / 7, with
+/// slanted corner regions split first (`reconstruct`): stitched AbsRel 0.0226 / 0.0688 / 0.0579 / 0.0350 →
+/// 0.0213 / 0.0688 / 0.0570 / 0.0307, AP@0.2 m 0.654 / 0.514 / 0.572 / 0.494 → 0.656 / 0.514 /
+/// 0.576 / 0.503; a gap of 2 measured as 1 on 100-frame subsets.
+pub const FLOOR_CONTACT_MAX_GAP: u32 = 1;
+
 /// The [`boundary_contacts`] of the region `mask` with the floor (`floor` marks floor pixels, of
-/// plane `floor_q`).
+/// plane `floor_q`), across gaps of up to [`FLOOR_CONTACT_MAX_GAP`] pixels.
 pub fn floor_contacts(
     mask: &Raster<bool>,
     bbox: [u32; 4],
@@ -98,7 +113,7 @@ pub fn floor_contacts(
     k_grid: &Intrinsics,
     floor_q: DVec3,
 ) -> Vec<DVec3> {
-    boundary_contacts(mask, bbox, k_grid, |x, y| {
+    boundary_contacts(mask, bbox, k_grid, FLOOR_CONTACT_MAX_GAP, |x, y| {
         (*floor.get(x, y)).then_some(floor_q)
     })
 }
@@ -569,6 +584,27 @@ mod tests {
             assert!(
                 (p.y - 1.5).abs() < 1e-9 && (p.z - 150.0).abs() < 1e-6,
                 "{p}"
+            );
+        }
+        // Across a strip of `gap` rows of neither: met where the strip is at most
+        // FLOOR_CONTACT_MAX_GAP rows, at the ray through the strip's middle row.
+        for gap in 1..=FLOOR_CONTACT_MAX_GAP + 1 {
+            for y in 6..10 {
+                for x in 0..10 {
+                    *floor.get_mut(x, y) = y >= 6 + gap;
+                }
+            }
+            let pts = floor_contacts(&mask, [0, 0, 10, 10], &floor, &k, floor_q);
+            if gap > FLOOR_CONTACT_MAX_GAP {
+                assert!(pts.is_empty(), "gap {gap}: {pts:?}");
+                continue;
+            }
+            assert_eq!(pts.len(), 10, "gap {gap}");
+            // The middle of the strip lies (1 + gap) / 2 pixels below the centre row.
+            let depth = 1.5 * 100.0 / (0.5 + 0.5 * f64::from(1 + gap));
+            assert!(
+                pts.iter().all(|p| (p.z - depth).abs() < 1e-6),
+                "gap {gap}: {pts:?}"
             );
         }
     }

@@ -1043,15 +1043,26 @@ fn reconstruct_with_up(
                 } else {
                     SLANTED_MAX_RESIDUAL
                 };
-                if let Some((q, held, line_n)) = on_floor_line(k, max_residual) {
+                // Where it stands on two lines that meet (two walls of a corner, or two faces of
+                // a box, of one colour) and both sides settle on theirs, each side of the
+                // corner's vertical takes its line, before one line for the whole region: once
+                // floor contacts bridge one-pixel strips (`contact::FLOOR_CONTACT_MAX_GAP`), one
+                // line took most contacts of a white corner (seed 5, frame 285: stitched AbsRel
+                // 0.014 → 0.29 with the line first).
+                let corner = contact::corner_on_floor_lines(up, &contacts);
+                let pieces = corner.as_ref().map_or_else(Vec::new, |c| {
+                    split_corner(k, c, &contacts, SLANTED_MAX_RESIDUAL)
+                });
+                if pieces.len() == 2 {
+                    corner_pieces.extend(pieces);
+                    k.planar = false;
+                } else if let Some((q, held, line_n)) = on_floor_line(k, max_residual) {
                     k.q = q;
                     k.held = held;
                     k.contact_normal = Some(line_n);
                     k.planar = true;
-                } else if let Some(corner) = contact::corner_on_floor_lines(up, &contacts) {
-                    // It stands on two lines that meet: two walls of a corner (or two faces of
-                    // a box) of one colour. Each side of the corner's vertical takes its line.
-                    corner_pieces.extend(split_corner(k, &corner, &contacts, SLANTED_MAX_RESIDUAL));
+                } else {
+                    corner_pieces.extend(pieces);
                 }
                 continue;
             }
