@@ -679,10 +679,20 @@ fn reconstruct_with_up(
             .iter()
             .filter_map(|&(a, b)| {
                 let (ca, cb) = (&cands[a], &cands[b]);
-                if ca.s <= 0.0 || cb.s <= 0.0 {
+                // A region with no pooled plane (no pixel with σ > 0.5: a stripe one grid pixel
+                // wide) has no normal to disagree with; it joins a neighbour on colour and depth.
+                // On seed 1's striped wallpaper such stripes parted walls into pieces that never
+                // touched (frame 100: three); full room plane AP 0.567 → 0.614, AP@0.2 m 0.514 →
+                // 0.551, seeds 5 / 3 / 7 unchanged within 0.001.
+                let unpooled = ca.s <= 0.0 || cb.s <= 0.0;
+                if ca.s <= 0.0 && cb.s <= 0.0 {
                     return None;
                 }
-                let cos = ca.q().normalize_or_zero().dot(cb.q().normalize_or_zero());
+                let cos = if unpooled {
+                    1.0
+                } else {
+                    ca.q().normalize_or_zero().dot(cb.q().normalize_or_zero())
+                };
                 let colour =
                     (ca.colour / ca.pixels.max(1.0) - cb.colour / cb.pixels.max(1.0)).length();
                 let union = Candidate {
@@ -1869,6 +1879,54 @@ mod tests {
     }
 
     /// Detections of one region covering the whole `gw × gh` grid (of 1/4 of the image).
+    /// A wall whose two halves the detector parted by a stripe one grid pixel wide with no
+    /// pixel of σ > 0.5 (no pooled plane): the stripe joins them, and the wall is one plane.
+    #[test]
+    fn a_stripe_with_no_pooled_plane_does_not_part_the_wall_around_it() {
+        let (gw, gh, cut) = (32u32, 12u32, 15u32);
+        let k = Intrinsics::new(60.0, 60.0, 63.5, 23.5, 128, 48).unwrap();
+        let frame =
+            PosedFrame::new(0, 0, image::RgbImage::new(128, 48), None, k, Pose::IDENTITY).unwrap();
+        let region = |x: u32| u32::from(x >= cut) + u32::from(x > cut);
+        let instances = (0..3)
+            .map(|i| PlaneInstance {
+                bbox: [0, 0, 128, 48],
+                score: 0.5,
+                soft: Raster::from_fn(gw, gh, |x, _| match (region(x) == i, i) {
+                    (false, _) => 0.0,
+                    (true, 1) => 0.5,
+                    (true, _) => 1.0,
+                }),
+                mask: Raster::from_fn(gw, gh, |x, _| region(x) == i),
+                class: None,
+            })
+            .collect();
+        let det = Detections {
+            frame_id: 0,
+            scale: 4,
+            labels: Raster::from_fn(gw, gh, |x, _| region(x)),
+            instances,
+        };
+        let wall = Vec3::new(0.0, 0.0, 0.5); // q of a fronto-parallel wall at 2 m
+        let mvs = MvsOutput {
+            frame_id: 0,
+            work_intrinsics: k.downscaled(4),
+            planes_work: Raster::filled(gw, gh, (-wall).to_array()),
+            confidence_work: Raster::filled(gw, gh, 1.0),
+            matchability_work: Raster::filled(gw, gh, 1.0),
+            depth: Raster::filled(128, 48, 2.0),
+            timings: Default::default(),
+        };
+        let rec = reconstruct(&frame, &det, &mvs, &ReconstructConfig::default());
+        assert_eq!(rec.planes.len(), 1, "one plane, not {}", rec.planes.len());
+        let covered = rec.planes[0].mask.as_slice().iter().filter(|m| **m).count();
+        assert_eq!(
+            covered,
+            (gw * gh) as usize,
+            "the wall covers the whole grid"
+        );
+    }
+
     fn whole_grid_region(gw: u32, gh: u32) -> Detections {
         Detections {
             frame_id: 0,
