@@ -203,6 +203,17 @@ const FACE_LOW_TOP_M: f64 = 0.65;
 /// normalised image units: about a 20-pixel strip at a focal length of 577 px). A thin side merges
 /// across the angle gate only with a mean colour closer than this (0–255 per channel, L2) …
 const THIN_FOOTPRINT_WIDTH: f64 = 0.01;
+/// Two upright regions whose floor contacts lie this far apart along their union's normal
+/// (relative to the farther) do not merge: a cabinet front before its wall, of a colour near the
+/// wall's, whose plane MVS depth lies within `merge_depth` of the wall's (seed-3 frame 98: merged,
+/// the wall took the cabinet's floor line and stood 0.5 m before itself). Full 300-frame rooms,
+/// seeds 5 / 1 / 3 / 7: plane AP 0.740 / 0.614 / 0.690 / 0.603 → 0.742 / 0.614 / 0.721 / 0.607,
+/// AP@0.2 m 0.656 / 0.551 / 0.576 / 0.503 → 0.658 / 0.551 / 0.622 / 0.504, seed-3 map precision
+/// 0.75 → 1.0 (F-score 0.709 → 0.809), seed-7 stitched AbsRel 0.0307 → 0.0314; 100-frame subsets
+/// at 0.04 / 0.06 / 0.10: seed-3 AP 0.724 / 0.724 / 0.704, the others within 0.001.
+const CONTACTS_APART_FRACTION: f64 = 0.06;
+/// … where each has at least this many floor contacts.
+const MERGE_MIN_FLOOR_CONTACTS: usize = 6;
 const THIN_MERGE_COLOUR: f64 = 30.0;
 /// … and both sides within this fraction of `merge_depth` of the union's plane. The thin pairs
 /// over the angle gate that `merge_depth` alone would merge (100-frame subsets, 10th–90th
@@ -385,6 +396,8 @@ struct Candidate {
     /// Its pixels on the detector grid (`colour` sums their colours).
     pixels: f64,
     members: Vec<usize>,
+    /// Where its pixels meet the stream's floor (camera frame; see `floor_contacts_before_merge`).
+    floor_contacts: Vec<DVec3>,
 }
 
 impl Candidate {
@@ -396,6 +409,7 @@ impl Candidate {
             colour: DVec3::ZERO,
             pixels: 0.0,
             members: Vec::new(),
+            floor_contacts: Vec::new(),
         }
     }
 
@@ -434,6 +448,7 @@ impl Candidate {
         self.colour += other.colour;
         self.pixels += other.pixels;
         self.members.extend(other.members);
+        self.floor_contacts.extend(other.floor_contacts);
     }
 }
 
@@ -659,6 +674,45 @@ fn reconstruct_with_up(
         r.median(config.min_reliable_fraction)
             .unwrap_or(f32::INFINITY)
     };
+    // The camera's height above the floor the stream has seen before this frame.
+    let stream_height = world_up.and_then(|up| Some(pose.translation.dot(up) - floor.floor(up)?));
+    // Where each region meets the stream's floor: regions on it (their pixels fit its plane) are
+    // the floor. Two upright regions standing on it along lines at different distances are two
+    // surfaces, however well their pixels fit one plane (see `CONTACTS_APART_FRACTION`).
+    if let Some(floor_q) = up_cam
+        .zip(stream_height.filter(|h| *h > 0.0))
+        .map(|(up, h)| -up / h)
+    {
+        let mut on_floor = Raster::filled(gw, gh, false);
+        for (k, c) in cands.iter().enumerate() {
+            if c.s > 0.0 && residual_of(floor_q, &[k], true) < config.merge_depth {
+                for &(x, y) in &pixels[k] {
+                    *on_floor.get_mut(x, y) = true;
+                }
+            }
+        }
+        for (k, inst) in det.instances.iter().enumerate() {
+            let (xs, ys) = inst.grid_box(det.scale);
+            let bbox = [xs.start, ys.start, xs.end, ys.end];
+            cands[k].floor_contacts =
+                contact::floor_contacts(&inst.mask, bbox, &on_floor, &k_grid, floor_q);
+        }
+    }
+    // Whether two regions meet the floor along lines at different distances from the plane `q`.
+    let contacts_apart = |ca: &Candidate, cb: &Candidate, q: DVec3| -> bool {
+        let Some(n) = q.try_normalize() else {
+            return false;
+        };
+        let distance = |c: &Candidate| {
+            (c.floor_contacts.len() >= MERGE_MIN_FLOOR_CONTACTS)
+                .then(|| median(c.floor_contacts.iter().map(|x| n.dot(*x)).collect()))
+                .flatten()
+        };
+        match (distance(ca), distance(cb)) {
+            (Some(a), Some(b)) => (a - b).abs() > CONTACTS_APART_FRACTION * a.abs().max(b.abs()),
+            _ => false,
+        }
+    };
     let mut parent: Vec<usize> = (0..cands.len()).collect();
     let cos_gate = f64::from(config.merge_angle_deg).to_radians().cos();
     for _pass in 0..MAX_MERGE_PASSES {
@@ -723,6 +777,9 @@ fn reconstruct_with_up(
                 // Each side must lie on the union's plane: a median over the union alone lets a
                 // large floor swallow the small desk top parallel to it.
                 let q = union.q();
+                if upright(&union) && contacts_apart(ca, cb, q) {
+                    return None;
+                }
                 let r = residual_of(q, &ca.members, false).max(residual_of(q, &cb.members, false));
                 let gate = if tilted {
                     config.merge_depth * THIN_MERGE_DEPTH_FRACTION
@@ -867,8 +924,6 @@ fn reconstruct_with_up(
         (near.unwrap_or(dist), weight)
     });
     let own_height = lowest.map(|(height, _)| height);
-    // The camera's height above the floor the stream has seen before this frame.
-    let stream_height = world_up.and_then(|up| Some(pose.translation.dot(up) - floor.floor(up)?));
     if let (Some(up), Some((height, weight))) = (world_up, lowest) {
         floor.observe(up, pose.translation.dot(up) - height, weight);
     }
@@ -2400,6 +2455,66 @@ mod tests {
         let rec = stream.reconstruct(&frame, &det, &mvs);
         assert_eq!(rec.rejected_nonplanar, 0);
         assert_the_one_wall_is(&rec, wall);
+    }
+
+    /// A cabinet front (grid columns 20–39, rows 20–40) before the wall of the floor-line tests,
+    /// of the wall's colour, whose plane MVS took the wall's plane: its pixels fit the wall, but it
+    /// meets the floor 2.6–2.9 m away where the wall meets it 3 m away, so it stays apart and takes
+    /// its own floor line; merged, it would lie on the wall.
+    #[test]
+    fn a_face_before_a_wall_that_meets_the_floor_nearer_does_not_merge_with_the_wall() {
+        let (mut stream, _) = stream_that_has_seen_the_floor();
+        let frame = floor_line_frame();
+        let (gw, gh) = (64u32, 48u32);
+        let wall = Vec3::new(0.0, 0.0, 1.0 / 3.0);
+        let floor = Vec3::new(0.0, 1.0 / 1.5, 0.0);
+        let region = |x: u32, y: u32| match ((20..40).contains(&x) && (20..41).contains(&y), y) {
+            (true, _) => 1,
+            (false, y) if FLOOR_LINE_WALL_ROWS.contains(&y) => 0,
+            _ => 2,
+        };
+        let det = Detections {
+            frame_id: 3,
+            scale: 4,
+            labels: Raster::from_fn(gw, gh, region),
+            instances: (0..3)
+                .map(|i| {
+                    instance_of(
+                        Raster::from_fn(gw, gh, |x, y| region(x, y) == i),
+                        [0, 0, 256, 192],
+                    )
+                })
+                .collect(),
+        };
+        let mvs = floor_line_mvs(&frame, |x, y| if region(x, y) == 2 { floor } else { wall });
+        let rec = stream.reconstruct(&frame, &det, &mvs);
+        let distance = |p: &ReconstructedPlane| 1.0 / p.plane.p.length();
+        let upright: Vec<&ReconstructedPlane> = rec
+            .planes
+            .iter()
+            .filter(|p| p.plane.p.y.abs() < 1e-3)
+            .collect();
+        assert_eq!(
+            upright.len(),
+            2,
+            "{:?}",
+            upright.iter().map(|p| distance(p)).collect::<Vec<_>>()
+        );
+        let face = upright
+            .iter()
+            .find(|p| *p.mask.get(30, 30))
+            .expect("a plane on the face");
+        let d = distance(face);
+        assert!((2.55..2.9).contains(&d), "the face at {d} m");
+        let wall_plane = upright
+            .iter()
+            .find(|p| *p.mask.get(5, 30))
+            .expect("a plane on the wall");
+        assert!(
+            (distance(wall_plane) - 3.0).abs() < 0.05,
+            "the wall at {} m",
+            distance(wall_plane)
+        );
     }
 
     #[test]
