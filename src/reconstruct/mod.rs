@@ -212,7 +212,8 @@ const THIN_FOOTPRINT_WIDTH: f64 = 0.01;
 /// 0.75 → 1.0 (F-score 0.709 → 0.809), seed-7 stitched AbsRel 0.0307 → 0.0314; 100-frame subsets
 /// at 0.04 / 0.06 / 0.10: seed-3 AP 0.724 / 0.724 / 0.704, the others within 0.001.
 const CONTACTS_APART_FRACTION: f64 = 0.06;
-/// … where each has at least this many floor contacts.
+/// … where each has at least this many floor contacts (100-frame subsets at 3 / 6 / 12: seed-3
+/// AP 0.725 / 0.724 / 0.721, the other rooms within 0.001).
 const MERGE_MIN_FLOOR_CONTACTS: usize = 6;
 const THIN_MERGE_COLOUR: f64 = 30.0;
 /// … and both sides within this fraction of `merge_depth` of the union's plane. The thin pairs
