@@ -39,7 +39,11 @@ pub struct ObserveConfig {
     pub min_points: usize,
     /// A mask pixel is used only where the plane's depth agrees with the pixel-planar MVS depth
     /// within this relative difference: the extent grows only where the frame's own depth supports
-    /// the plane.
+    /// the plane. By default 0.05; on four 300-frame rooms (seeds 5 / 1 / 3 / 7, 2026-12-22) map
+    /// recall 0.611 / 0.545 / 0.500 / 0.706 and F-score 0.838 / 0.840 / 0.809 / 0.861; at 0.10
+    /// recall 0.500 / 0.545 / 0.500 / 0.706, F-score 0.691 / 0.835 / 0.749 / 0.862; at 0.20 recall
+    /// 0.500 / 0.545 / 0.500 / 0.353, F-score 0.667 / 0.831 / 0.826 / 0.678 (blank walls placed by
+    /// their floor line gain support there, but recall does not).
     pub support_rel: f64,
     /// A point's weight is its plane's score over depth to this power (depth floored at 0.5 m):
     /// stereo depth error grows with depth², so near views fix a plane best. By default 3. On four
