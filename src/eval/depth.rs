@@ -31,6 +31,21 @@ pub struct DepthMetrics {
     pub delta3: f64,
 }
 
+/// One pixel as scored: `None` where its GT is invalid (NaN or at most [`VALID_DEPTH_MIN`]), else
+/// (prediction clipped to [`PRED_CLIP_M`], GT). A NaN prediction counts as the lower clip (it is
+/// invalid output, not skipped).
+fn scored_pair(p: f32, g: f32) -> Option<(f64, f64)> {
+    if g.is_nan() || g <= VALID_DEPTH_MIN {
+        return None;
+    }
+    let p = if p.is_nan() {
+        PRED_CLIP_M.0
+    } else {
+        p.clamp(PRED_CLIP_M.0, PRED_CLIP_M.1)
+    };
+    Some((f64::from(p), f64::from(g)))
+}
+
 /// Metrics of one image over pixels with valid GT (and inside `region` when given); `None` when no
 /// pixel is valid (such images are skipped, §8.1).
 pub fn depth_metrics(pred: &[f32], gt: &[f32], region: Option<&[bool]>) -> Option<DepthMetrics> {
@@ -39,16 +54,12 @@ pub fn depth_metrics(pred: &[f32], gt: &[f32], region: Option<&[bool]>) -> Optio
     let (mut e_sum, mut e_sq) = (0.0, 0.0);
     let (mut d1, mut d2, mut d3) = (0usize, 0usize, 0usize);
     for (i, (&p, &g)) in pred.iter().zip(gt).enumerate() {
-        if g.is_nan() || g <= VALID_DEPTH_MIN || region.is_some_and(|r| !r[i]) {
+        if region.is_some_and(|r| !r[i]) {
             continue;
         }
-        // NaN predictions count as the lower clip (they are invalid output, not skipped).
-        let p = if p.is_nan() {
-            PRED_CLIP_M.0
-        } else {
-            p.clamp(PRED_CLIP_M.0, PRED_CLIP_M.1)
+        let Some((p, g)) = scored_pair(p, g) else {
+            continue;
         };
-        let (p, g) = (f64::from(p), f64::from(g));
         n += 1;
         let diff = g - p;
         abs_rel += diff.abs() / g;
@@ -143,17 +154,11 @@ pub fn abs_rel_shares(
     let mut shares = vec![AbsRelShare::default(); labels_count];
     let mut n = 0usize;
     for ((&p, &g), &l) in pred.iter().zip(gt).zip(labels) {
-        if g.is_nan() || g <= VALID_DEPTH_MIN {
+        let Some((p, g)) = scored_pair(p, g) else {
             continue;
-        }
-        n += 1;
-        let p = if p.is_nan() {
-            PRED_CLIP_M.0
-        } else {
-            p.clamp(PRED_CLIP_M.0, PRED_CLIP_M.1)
         };
+        n += 1;
         if let Some(s) = shares.get_mut(usize::from(l)) {
-            let (p, g) = (f64::from(p), f64::from(g));
             s.pixels += 1.0;
             s.abs_rel += (g - p).abs() / g;
         }

@@ -374,18 +374,19 @@ pub fn evaluate(
         match run() {
             Ok((target, out)) => {
                 let frame_gt = source.ground_truth(*ti).ok().flatten();
-                let mut stitched_depth = None;
-                if with_planes {
+                let planes = with_planes.then(|| {
                     use crate::detect::Detector;
                     let t0 = std::time::Instant::now();
                     let det = detector.detect(&target);
                     let rec = reconstructor.reconstruct(&target, &det, &out);
                     detect_ms += t0.elapsed().as_secs_f64() * 1e3;
-                    stitched_depth = Some(rec.depth.clone());
+                    (det, rec)
+                });
+                if let Some((det, rec)) = &planes {
                     if with_map {
                         let t1 = std::time::Instant::now();
                         let observations =
-                            crate::fusion::observe(&target, &rec, &out.depth, &observe_config);
+                            crate::fusion::observe(&target, rec, &out.depth, &observe_config);
                         map.fuse_observed(&target, &observations, &out.depth);
                         fuse_ms += t1.elapsed().as_secs_f64() * 1e3;
                         if let Some(m) = map_gt.as_mut() {
@@ -443,8 +444,8 @@ pub fn evaluate(
                                 && let Err(e) = super::dump::write_instance_panel(
                                     dir,
                                     &target,
-                                    &det,
-                                    &rec,
+                                    det,
+                                    rec,
                                     labels.as_slice(),
                                 )
                             {
@@ -462,7 +463,7 @@ pub fn evaluate(
                 if let Some(gt) = &target.depth {
                     acc.add(depth_metrics(out.depth.as_slice(), gt.as_slice(), None));
                     let (gt, pixel) = (gt.as_slice(), out.depth.as_slice());
-                    let stitched = stitched_depth.as_ref().map(|d| d.as_slice());
+                    let stitched = planes.as_ref().map(|(_, rec)| rec.depth.as_slice());
                     let bands = depth_band_labels(gt);
                     by_depth.add(&bands, DEPTH_BANDS_M.len() + 1, gt, pixel, stitched);
                     if let Some(g) = &frame_gt {

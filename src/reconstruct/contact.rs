@@ -98,10 +98,11 @@ pub fn boundary_contacts(
 /// A region meets the floor across at most this many grid pixels of neither (a thin strip of
 /// blended edge colour segmented on its own). Seed-7 frame 250: a blank wall met the floor along a
 /// clean diagonal, all of it across a one-pixel strip, and found its contacts only beside a table
-/// (stitched AbsRel of that frame 0.31 → 0.02). Full 300-frame rooms, seeds 5 / 1 / 3 / 7, with
+/// (stitched AbsRel of that frame 0.182 → 0.011). Full 300-frame rooms, seeds 5 / 1 / 3 / 7, with
 /// slanted corner regions split first (`reconstruct`): stitched AbsRel 0.0226 / 0.0688 / 0.0579 / 0.0350 →
 /// 0.0213 / 0.0688 / 0.0570 / 0.0307, AP@0.2 m 0.654 / 0.514 / 0.572 / 0.494 → 0.656 / 0.514 /
-/// 0.576 / 0.503; a gap of 2 measured as 1 on 100-frame subsets.
+/// 0.576 / 0.503; on 100-frame subsets a gap of 2 scored within 0.003 of 1 (AP, AP@0.2 m, stitched
+/// AbsRel).
 pub const FLOOR_CONTACT_MAX_GAP: u32 = 1;
 
 /// The [`boundary_contacts`] of the region `mask` with the floor (`floor` marks floor pixels, of

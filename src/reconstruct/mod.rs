@@ -206,7 +206,8 @@ const THIN_FOOTPRINT_WIDTH: f64 = 0.01;
 /// Two upright regions whose floor contacts lie this far apart along their union's normal
 /// (relative to the farther) do not merge: a cabinet front before its wall, of a colour near the
 /// wall's, whose plane MVS depth lies within `merge_depth` of the wall's (seed-3 frame 98: merged,
-/// the wall took the cabinet's floor line and stood 0.5 m before itself). Full 300-frame rooms,
+/// the wall took the cabinet's floor line and stood in front of itself; that frame's stitched
+/// AbsRel 0.057 → 0.030 with this gate). Full 300-frame rooms,
 /// seeds 5 / 1 / 3 / 7: plane AP 0.740 / 0.614 / 0.690 / 0.603 → 0.742 / 0.614 / 0.721 / 0.607,
 /// AP@0.2 m 0.656 / 0.551 / 0.576 / 0.503 → 0.658 / 0.551 / 0.622 / 0.504, seed-3 map precision
 /// 0.75 → 1.0 (F-score 0.709 → 0.809), seed-7 stitched AbsRel 0.0307 → 0.0314; 100-frame subsets
@@ -397,7 +398,8 @@ struct Candidate {
     /// Its pixels on the detector grid (`colour` sums their colours).
     pixels: f64,
     members: Vec<usize>,
-    /// Where its pixels meet the stream's floor (camera frame; see `floor_contacts_before_merge`).
+    /// Where its pixels meet the stream's floor (camera frame), for the merge gate of
+    /// [`CONTACTS_APART_FRACTION`]; empty before the stream has a floor.
     floor_contacts: Vec<DVec3>,
 }
 
@@ -1066,14 +1068,17 @@ fn reconstruct_with_up(
         // whose pooled MVS normals were 24.7° apart, had merged into one plane before frame 66
         // gave the stream a floor.
         let min_area = (config.min_area * n_grid as f32) as usize;
-        let split_corner =
-            |k: &Kept, corner: &contact::FloorCorner, contacts: &[DVec3], max_residual| {
-                let settle = |piece: &Raster<bool>, bbox, wall: &contact::CornerWall| {
-                    let points: Vec<DVec3> = wall.points.iter().map(|&i| contacts[i]).collect();
-                    settle_on_line(wall.plane, &points, piece, bbox, max_residual)
-                };
-                split_at_corner(k, corner, &k_grid, up, min_area, settle)
+        // The pieces of region `k` (none where its contacts meet no corner).
+        let split_corner = |k: &Kept, contacts: &[DVec3], max_residual| -> Vec<Kept> {
+            let Some(corner) = contact::corner_on_floor_lines(up, contacts) else {
+                return Vec::new();
             };
+            let settle = |piece: &Raster<bool>, bbox, wall: &contact::CornerWall| {
+                let points: Vec<DVec3> = wall.points.iter().map(|&i| contacts[i]).collect();
+                settle_on_line(wall.plane, &points, piece, bbox, max_residual)
+            };
+            split_at_corner(k, &corner, &k_grid, up, min_area, settle)
+        };
         let mut corner_pieces: Vec<Kept> = Vec::new();
         for k in &mut kept {
             let Some(tilt) = tilt(k.q, up) else {
@@ -1115,10 +1120,7 @@ fn reconstruct_with_up(
                 // floor contacts bridge one-pixel strips (`contact::FLOOR_CONTACT_MAX_GAP`), one
                 // line took most contacts of a white corner (seed 5, frame 285: stitched AbsRel
                 // 0.014 → 0.29 with the line first).
-                let corner = contact::corner_on_floor_lines(up, &contacts);
-                let pieces = corner.as_ref().map_or_else(Vec::new, |c| {
-                    split_corner(k, c, &contacts, SLANTED_MAX_RESIDUAL)
-                });
+                let pieces = split_corner(k, &contacts, SLANTED_MAX_RESIDUAL);
                 if pieces.len() == 2 {
                     corner_pieces.extend(pieces);
                     k.planar = false;
@@ -1136,13 +1138,11 @@ fn reconstruct_with_up(
             // one plane between them (their few matched pixels fit it). Split where both sides
             // fit their lines as an upright plane must (`TURNED_MAX_RESIDUAL`). Seed 5, frames
             // 240–299: AP 0.643 → 0.657, AP@0.2 m 0.432 → 0.468, stitched AbsRel 0.060 → 0.056.
-            if let Some(corner) = contact::corner_on_floor_lines(up, &contacts) {
-                let pieces = split_corner(k, &corner, &contacts, TURNED_MAX_RESIDUAL);
-                if pieces.len() == 2 {
-                    corner_pieces.extend(pieces);
-                    k.planar = false;
-                    continue;
-                }
+            let pieces = split_corner(k, &contacts, TURNED_MAX_RESIDUAL);
+            if pieces.len() == 2 {
+                corner_pieces.extend(pieces);
+                k.planar = false;
+                continue;
             }
             if !floor_of_stream {
                 continue;
@@ -1935,54 +1935,6 @@ mod tests {
     }
 
     /// Detections of one region covering the whole `gw × gh` grid (of 1/4 of the image).
-    /// A wall whose two halves the detector parted by a stripe one grid pixel wide with no
-    /// pixel of σ > 0.5 (no pooled plane): the stripe joins them, and the wall is one plane.
-    #[test]
-    fn a_stripe_with_no_pooled_plane_does_not_part_the_wall_around_it() {
-        let (gw, gh, cut) = (32u32, 12u32, 15u32);
-        let k = Intrinsics::new(60.0, 60.0, 63.5, 23.5, 128, 48).unwrap();
-        let frame =
-            PosedFrame::new(0, 0, image::RgbImage::new(128, 48), None, k, Pose::IDENTITY).unwrap();
-        let region = |x: u32| u32::from(x >= cut) + u32::from(x > cut);
-        let instances = (0..3)
-            .map(|i| PlaneInstance {
-                bbox: [0, 0, 128, 48],
-                score: 0.5,
-                soft: Raster::from_fn(gw, gh, |x, _| match (region(x) == i, i) {
-                    (false, _) => 0.0,
-                    (true, 1) => 0.5,
-                    (true, _) => 1.0,
-                }),
-                mask: Raster::from_fn(gw, gh, |x, _| region(x) == i),
-                class: None,
-            })
-            .collect();
-        let det = Detections {
-            frame_id: 0,
-            scale: 4,
-            labels: Raster::from_fn(gw, gh, |x, _| region(x)),
-            instances,
-        };
-        let wall = Vec3::new(0.0, 0.0, 0.5); // q of a fronto-parallel wall at 2 m
-        let mvs = MvsOutput {
-            frame_id: 0,
-            work_intrinsics: k.downscaled(4),
-            planes_work: Raster::filled(gw, gh, (-wall).to_array()),
-            confidence_work: Raster::filled(gw, gh, 1.0),
-            matchability_work: Raster::filled(gw, gh, 1.0),
-            depth: Raster::filled(128, 48, 2.0),
-            timings: Default::default(),
-        };
-        let rec = reconstruct(&frame, &det, &mvs, &ReconstructConfig::default());
-        assert_eq!(rec.planes.len(), 1, "one plane, not {}", rec.planes.len());
-        let covered = rec.planes[0].mask.as_slice().iter().filter(|m| **m).count();
-        assert_eq!(
-            covered,
-            (gw * gh) as usize,
-            "the wall covers the whole grid"
-        );
-    }
-
     fn whole_grid_region(gw: u32, gh: u32) -> Detections {
         Detections {
             frame_id: 0,
@@ -2064,36 +2016,77 @@ mod tests {
         assert_eq!(unweighted.rejected_nonplanar, 1);
     }
 
+    /// The 128 × 48 frame (a [`COLUMN_GRID`] detector grid) of the column-region tests, at the
+    /// origin.
+    fn column_test_frame() -> PosedFrame {
+        let k = Intrinsics::new(60.0, 60.0, 63.5, 23.5, 128, 48).unwrap();
+        PosedFrame::new(0, 0, image::RgbImage::new(128, 48), None, k, Pose::IDENTITY).unwrap()
+    }
+
+    /// The detector grid of [`column_test_frame`].
+    const COLUMN_GRID: (u32, u32) = (32, 12);
+
+    /// Detections on [`COLUMN_GRID`] with one full-height region per label `region(x)` of the grid
+    /// columns (labels `0..n`), each of score 0.5 and soft membership `soft(label)` inside, boxed
+    /// to its columns.
+    fn column_regions(
+        n: u32,
+        region: impl Fn(u32) -> u32,
+        soft: impl Fn(u32) -> f32,
+    ) -> Detections {
+        let (gw, gh) = COLUMN_GRID;
+        let instances = (0..n)
+            .map(|i| {
+                let columns: Vec<u32> = (0..gw).filter(|&x| region(x) == i).collect();
+                let x0 = columns.first().copied().unwrap_or(0);
+                let x1 = columns.last().map_or(0, |x| x + 1);
+                PlaneInstance {
+                    bbox: [x0 * 4, 0, x1 * 4, gh * 4],
+                    score: 0.5,
+                    soft: Raster::from_fn(
+                        gw,
+                        gh,
+                        |x, _| if region(x) == i { soft(i) } else { 0.0 },
+                    ),
+                    mask: Raster::from_fn(gw, gh, |x, _| region(x) == i),
+                    class: None,
+                }
+            })
+            .collect();
+        Detections {
+            frame_id: 0,
+            scale: 4,
+            labels: Raster::from_fn(gw, gh, |x, _| region(x)),
+            instances,
+        }
+    }
+
+    /// The MVS output of [`column_test_frame`] whose grid column `x` lies on the plane `q(x)`
+    /// (`qᵀX = 1`), every pixel confident and matched.
+    fn column_mvs(frame: &PosedFrame, q: impl Fn(u32) -> DVec3) -> MvsOutput {
+        let (gw, gh) = COLUMN_GRID;
+        MvsOutput {
+            frame_id: frame.id,
+            work_intrinsics: frame.intrinsics.downscaled(4),
+            planes_work: Raster::from_fn(gw, gh, |x, _| (-q(x)).as_vec3().to_array()),
+            confidence_work: Raster::filled(gw, gh, 1.0),
+            matchability_work: Raster::filled(gw, gh, 1.0),
+            depth: Raster::filled(128, 48, 2.0),
+            timings: Default::default(),
+        }
+    }
+
     /// A wall over-segmented into 16 thin vertical stripes (as the detector cuts striped wallpaper),
     /// each stripe's MVS planes right along its centre line but turned up to ±21° about it (a thin region
     /// does not pin its azimuth): the stripes merge back into one plane close to the truth.
     #[test]
     fn a_wall_cut_into_stripes_merges_back_into_one_plane() {
-        let (gw, gh, stripe) = (32u32, 12u32, 2u32);
-        let k = Intrinsics::new(60.0, 60.0, 63.5, 23.5, 128, 48).unwrap();
-        let frame =
-            PosedFrame::new(0, 0, image::RgbImage::new(128, 48), None, k, Pose::IDENTITY).unwrap();
+        let stripe = 2u32;
+        let frame = column_test_frame();
         let truth = DVec3::new(0.05, 0.0, 0.5); // q of a wall at 2 m, turned ~6° about the up axis
-        let n = gw / stripe;
-        let instances = (0..n)
-            .map(|i| {
-                let mask = Raster::from_fn(gw, gh, |x, _| x / stripe == i);
-                PlaneInstance {
-                    bbox: [i * stripe * 4, 0, (i + 1) * stripe * 4, 48],
-                    score: 0.5,
-                    soft: Raster::from_fn(gw, gh, |x, _| if x / stripe == i { 1.0 } else { 0.0 }),
-                    mask,
-                    class: None,
-                }
-            })
-            .collect();
-        let det = Detections {
-            frame_id: 0,
-            scale: 4,
-            labels: Raster::from_fn(gw, gh, |x, _| x / stripe),
-            instances,
-        };
-        let work = k.downscaled(4);
+        let n = COLUMN_GRID.0 / stripe;
+        let det = column_regions(n, |x| x / stripe, |_| 1.0);
+        let work = frame.intrinsics.downscaled(4);
         let plane_of_stripe = |i: u32| {
             // Turned about the stripe's centre line of rays (a, b, 1): q + ε (1, 0, −a) agrees with
             // q on every ray of that line.
@@ -2101,17 +2094,7 @@ mod tests {
             let eps = if i.is_multiple_of(2) { 0.2 } else { -0.2 };
             truth + DVec3::new(1.0, 0.0, -a) * eps
         };
-        let mvs = MvsOutput {
-            frame_id: 0,
-            work_intrinsics: work,
-            planes_work: Raster::from_fn(gw, gh, |x, _| {
-                (-plane_of_stripe(x / stripe)).as_vec3().to_array()
-            }),
-            confidence_work: Raster::filled(gw, gh, 1.0),
-            matchability_work: Raster::filled(gw, gh, 1.0),
-            depth: Raster::filled(128, 48, 2.0),
-            timings: Default::default(),
-        };
+        let mvs = column_mvs(&frame, |x| plane_of_stripe(x / stripe));
         let turned = plane_of_stripe(n / 2).angle_between(truth).to_degrees();
         assert!(turned > 15.0, "a central stripe is {turned}° off");
         let rec = reconstruct(&frame, &det, &mvs, &ReconstructConfig::default());
@@ -2119,6 +2102,27 @@ mod tests {
         let q = -rec.planes[0].plane.p;
         let angle = q.angle_between(truth).to_degrees(); // measured 0.13°
         assert!(angle < 1.0, "merged normal off by {angle}°");
+    }
+
+    /// A wall whose two halves the detector parted by a stripe one grid pixel wide with no
+    /// pixel of σ > 0.5 (no pooled plane): the stripe joins them, and the wall is one plane.
+    #[test]
+    fn a_stripe_with_no_pooled_plane_does_not_part_the_wall_around_it() {
+        let cut = 15u32;
+        let frame = column_test_frame();
+        let region = |x: u32| u32::from(x >= cut) + u32::from(x > cut);
+        let det = column_regions(3, region, |i| if i == 1 { 0.5 } else { 1.0 });
+        // A fronto-parallel wall at 2 m.
+        let mvs = column_mvs(&frame, |_| DVec3::new(0.0, 0.0, 0.5));
+        let rec = reconstruct(&frame, &det, &mvs, &ReconstructConfig::default());
+        assert_eq!(rec.planes.len(), 1, "one plane, not {}", rec.planes.len());
+        let covered = rec.planes[0].mask.as_slice().iter().filter(|m| **m).count();
+        let (gw, gh) = COLUMN_GRID;
+        assert_eq!(
+            covered,
+            (gw * gh) as usize,
+            "the wall covers the whole grid"
+        );
     }
 
     #[test]
