@@ -258,10 +258,14 @@ struct PipeArgs {
     /// many frame intervals of latency; default: the select settings').
     #[arg(long)]
     lookahead: Option<usize>,
+    /// MVS settings as JSON (any subset of the fields; the rest keep their defaults), as for
+    /// `eval --mvs-config`.
+    #[arg(long)]
+    mvs_config: Option<PathBuf>,
 }
 
 impl PipeArgs {
-    fn config(&self) -> PipelineConfig {
+    fn config(&self) -> Result<PipelineConfig> {
         let mut config = if self.lossless {
             PipelineConfig::lossless()
         } else {
@@ -270,7 +274,10 @@ impl PipeArgs {
         if let Some(frames) = self.lookahead {
             config.select.lookahead_frames = frames;
         }
-        config
+        if self.mvs_config.is_some() {
+            config.mvs = read_config(self.mvs_config.as_deref())?;
+        }
+        Ok(config)
     }
 }
 
@@ -691,7 +698,7 @@ fn run(cli: Cli) -> Result<ExitCode> {
             let source = dataset::open(&path, OpenOptions::default())
                 .with_context(|| format!("opening {}", path.display()))?;
             let n = frames.map_or(source.len(), |f| f.min(source.len()));
-            let pipeline = Pipeline::start(pipe.config(), sinks(&rerun, &pipe)?)?;
+            let pipeline = Pipeline::start(pipe.config()?, sinks(&rerun, &pipe)?)?;
             let bar = progress_bar(Some(n as u64), pipe.json);
             let playback = ingest::play(source.as_ref(), 0..n, &pipeline, rate, &STOP, |k| {
                 bar.set_position(k)
@@ -764,7 +771,7 @@ fn run(cli: Cli) -> Result<ExitCode> {
             } else {
                 Delivery::Realtime
             };
-            let pipeline = Pipeline::start(pipe.config(), sinks(&rerun, &pipe)?)?;
+            let pipeline = Pipeline::start(pipe.config()?, sinks(&rerun, &pipe)?)?;
             let bar = progress_bar(None, pipe.json);
             let options = SubscribeOptions {
                 delivery,

@@ -116,6 +116,49 @@ fn a_misspelt_setting_in_a_config_file_is_an_error_naming_it() {
 }
 
 #[test]
+fn run_takes_mvs_settings_and_names_a_bad_one() {
+    let tmp = crate::util::tempdir();
+    let rec = repo().join("recordings/hololens_000");
+    // 12 frames: with 3, none has a source and MVS would not run.
+    let run = |cfg: &std::path::Path| {
+        planemvs(&[
+            "run",
+            rec.to_str().unwrap(),
+            "--frames",
+            "12",
+            "--rate",
+            "max",
+            "--lossless",
+            "--json",
+            "--mvs-config",
+            cfg.to_str().unwrap(),
+        ])
+    };
+    let bad = tmp.path().join("bad.json");
+    std::fs::write(&bad, r#"{"fine_aggregation_weight": 2}"#).unwrap();
+    let o = run(&bad);
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("fine_aggregation_weight"), "{err}");
+    let misspelt = tmp.path().join("misspelt.json");
+    std::fs::write(&misspelt, r#"{"fine_aggregation": 4}"#).unwrap();
+    let o = run(&misspelt);
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("misspelt.json"));
+    let fine = tmp.path().join("fine.json");
+    std::fs::write(&fine, r#"{"fine_aggregation_sigma_s": 4}"#).unwrap();
+    let o = run(&fine);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let stats = json(&o);
+    assert_eq!(stats["frames_in"], 12);
+    assert_eq!(stats["frames_failed"], 0);
+    assert!(
+        stats["frames_processed"].as_u64().is_some_and(|n| n > 0),
+        "{stats}"
+    );
+}
+
+#[test]
 fn eval_stage_map_reports_the_map_object_on_the_bundled_synthetic_room() {
     let rec = repo().join("recordings/synth_room1");
     let v = json(&planemvs(&[

@@ -125,6 +125,16 @@ pub struct MvsConfig {
     /// AbsRel (3 sources) 0.110 → 0.101 on the HoloLens sample and 0.081 → 0.072 on a 300-frame
     /// synthetic room (one pass pair leaves streaks on textureless walls); 3 gains little more.
     pub aggregation_iterations: usize,
+    /// Spatial scale of a second, fine aggregation of every volume slice, coarse-grid pixels; 0
+    /// (the default) turns it off. Each slice's cost becomes `(1 − w)·coarse + w·fine` (a
+    /// cross-scale blend, `w` = `fine_aggregation_weight`): a near object's confident edge then no
+    /// longer floods the textureless wall beside it over the coarse scale's reach. It trades plane
+    /// detection for depth: at 4 (weight 0.5) pixel AbsRel on `synth_room1` 0.442 → 0.253 and on
+    /// a 100-frame seed-1 subset 0.079 → 0.061, but plane AP on the seed-1 / seed-3 subsets
+    /// 0.636 → 0.608 and 0.724 → 0.699, and the HoloLens sample 0.0924 → 0.0936 (`docs/MVS.md`).
+    pub fine_aggregation_sigma_s: f32,
+    /// Weight `w` of the fine aggregation in the blend (0..=1). By default 0.5.
+    pub fine_aggregation_weight: f32,
     /// Continuous refinement.
     pub refine: RefineConfig,
     /// Range scale of the guided upsampling, grey levels. By default 10.
@@ -151,6 +161,8 @@ impl Default for MvsConfig {
             aggregation_sigma_s: 24.0,
             aggregation_sigma_r: 25.0,
             aggregation_iterations: 2,
+            fine_aggregation_sigma_s: 0.0,
+            fine_aggregation_weight: 0.5,
             refine: RefineConfig::default(),
             upsample_sigma_r: 10.0,
             feature_cache: 32,
@@ -193,6 +205,18 @@ impl MvsConfig {
             return bad(
                 "temperature",
                 format!("must be > 0, got {}", self.temperature),
+            );
+        }
+        if !(self.fine_aggregation_sigma_s >= 0.0 && self.fine_aggregation_sigma_s.is_finite()) {
+            return bad(
+                "fine_aggregation_sigma_s",
+                format!("must be ≥ 0, got {}", self.fine_aggregation_sigma_s),
+            );
+        }
+        if !(0.0..=1.0).contains(&self.fine_aggregation_weight) {
+            return bad(
+                "fine_aggregation_weight",
+                format!("must be in 0..=1, got {}", self.fine_aggregation_weight),
             );
         }
         Ok(())
@@ -423,11 +447,24 @@ impl Matcher for SweepMatcher {
         let weights =
             volume::EdgeWeights::new(&guide_vol, cfg.aggregation_sigma_s, cfg.aggregation_sigma_r)
                 .repeated(cfg.aggregation_iterations);
+        let fine =
+            (cfg.fine_aggregation_sigma_s > 0.0 && cfg.fine_aggregation_weight > 0.0).then(|| {
+                volume::EdgeWeights::new(
+                    &guide_vol,
+                    cfg.fine_aggregation_sigma_s,
+                    cfg.aggregation_sigma_r,
+                )
+                .repeated(cfg.aggregation_iterations)
+            });
+        let aggregation = volume::Aggregation {
+            coarse: &weights,
+            fine: fine.as_ref().map(|f| (f, cfg.fine_aggregation_weight)),
+        };
         let sa = volume::plane_soft_argmax(
             &pooled,
             &rays_vol,
             &self.hypotheses,
-            &weights,
+            &aggregation,
             cfg.temperature,
         );
         timings.aggregation_ms = ms_since(t);
@@ -491,5 +528,41 @@ impl Matcher for SweepMatcher {
             depth,
             timings,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_bad_fine_aggregation_setting_is_named() {
+        assert!(MvsConfig::default().validate().is_ok());
+        let on = MvsConfig {
+            fine_aggregation_sigma_s: 4.0,
+            ..MvsConfig::default()
+        };
+        assert!(on.validate().is_ok());
+        for (config, field) in [
+            (
+                MvsConfig {
+                    fine_aggregation_weight: 1.5,
+                    ..on
+                },
+                "fine_aggregation_weight",
+            ),
+            (
+                MvsConfig {
+                    fine_aggregation_sigma_s: f32::NAN,
+                    ..on
+                },
+                "fine_aggregation_sigma_s",
+            ),
+        ] {
+            match config.validate() {
+                Err(MvsError::Config { field: f, .. }) => assert_eq!(f, field),
+                other => panic!("{field}: {other:?}"),
+            }
+        }
     }
 }

@@ -345,25 +345,91 @@ impl Softmin {
     }
 }
 
+/// How each volume slice is aggregated: the coarse edge-aware filter, optionally blended with a
+/// fine one as `(1 − w)·coarse + w·fine` (`fine = (filter, w)`; see
+/// `MvsConfig::fine_aggregation_sigma_s`).
+#[derive(Debug, Clone, Copy)]
+pub struct Aggregation<'a> {
+    /// The main, long-reaching filter.
+    pub coarse: &'a EdgeWeights,
+    /// The fine filter and its weight in the blend.
+    pub fine: Option<(&'a EdgeWeights, f32)>,
+}
+
+/// An [`Aggregation`] with the filtered confidences its filters normalise by.
+struct Normalised<'a> {
+    aggregation: &'a Aggregation<'a>,
+    confidence: Vec<f32>,
+    coarse_norm: Vec<f32>,
+    fine_norm: Vec<f32>,
+}
+
+impl<'a> Normalised<'a> {
+    fn new(aggregation: &'a Aggregation<'a>, confidence: Vec<f32>) -> Self {
+        let coarse_norm = aggregation.coarse.normaliser(&confidence);
+        let fine_norm = aggregation
+            .fine
+            .map(|(f, _)| f.normaliser(&confidence))
+            .unwrap_or_default();
+        Self {
+            aggregation,
+            confidence,
+            coarse_norm,
+            fine_norm,
+        }
+    }
+
+    /// Aggregates [`LANES`] slices in place; `spare` (same length) holds the fine copy.
+    fn apply(&self, slice: &mut [Lane], spare: &mut [Lane]) {
+        if let Some((fine, w)) = self.aggregation.fine {
+            spare.copy_from_slice(slice);
+            fine.filter_weighted_lanes(spare, &self.confidence, &self.fine_norm);
+            self.aggregation.coarse.filter_weighted_lanes(
+                slice,
+                &self.confidence,
+                &self.coarse_norm,
+            );
+            for (c, f) in slice.iter_mut().zip(spare.iter()) {
+                for (x, y) in c.iter_mut().zip(f) {
+                    *x = (1.0 - w) * *x + w * y;
+                }
+            }
+        } else {
+            self.aggregation.coarse.filter_weighted_lanes(
+                slice,
+                &self.confidence,
+                &self.coarse_norm,
+            );
+        }
+    }
+}
+
 /// Every hypothesis' cost at every pixel of the (pooled) cost curves, each slice aggregated with the
-/// confidence-weighted edge-aware filter, folded straight into a per-pixel softmin (temperature in
-/// cost units) — the volume itself is never stored. `rays[pixel] = K⁻¹ (u, v, 1)` of the grid.
+/// confidence-weighted edge-aware filter(s) of `aggregation`, folded straight into a per-pixel
+/// softmin (temperature in cost units) — the volume itself is never stored.
+/// `rays[pixel] = K⁻¹ (u, v, 1)` of the grid.
 pub fn plane_soft_argmax(
     curves: &CostCurves,
     rays: &[Vec3],
     hypotheses: &[Vec3],
-    weights: &EdgeWeights,
+    aggregation: &Aggregation,
     temperature: f32,
 ) -> SoftArgmax {
     let n = curves.width as usize * curves.height as usize;
-    let confidence = curve_confidence(curves);
-    let norm = weights.normaliser(&confidence);
+    let normalised = Normalised::new(aggregation, curve_confidence(curves));
+    let spare_len = if aggregation.fine.is_some() { n } else { 0 };
     let blocks: Vec<&[Vec3]> = hypotheses.chunks(LANES).collect();
     let accumulated = blocks
         .par_iter()
         .fold(
-            || (vec![Softmin::default(); n], vec![[0.0f32; LANES]; n]),
-            |(mut acc, mut slice), hyps| {
+            || {
+                (
+                    vec![Softmin::default(); n],
+                    vec![[0.0f32; LANES]; n],
+                    vec![[0.0f32; LANES]; spare_len],
+                )
+            },
+            |(mut acc, mut slice, mut spare), hyps| {
                 for (i, c) in slice.iter_mut().enumerate() {
                     let r = rays[i];
                     for (l, p) in hyps.iter().enumerate() {
@@ -373,14 +439,14 @@ pub fn plane_soft_argmax(
                         *v = 0.0;
                     }
                 }
-                weights.filter_weighted_lanes(&mut slice, &confidence, &norm);
+                normalised.apply(&mut slice, &mut spare);
                 for (a, c) in acc.iter_mut().zip(&slice) {
                     a.push_block(&c[..hyps.len()], hyps, temperature);
                 }
-                (acc, slice)
+                (acc, slice, spare)
             },
         )
-        .map(|(acc, _)| acc)
+        .map(|(acc, _, _)| acc)
         .reduce(
             || vec![Softmin::default(); n],
             |mut a, b| {
@@ -462,6 +528,66 @@ mod tests {
                 assert!((s[i] - lanes[i][l]).abs() < 1e-4);
             }
         }
+    }
+
+    #[test]
+    fn the_fine_blend_is_the_weighted_sum_of_both_normalised_filters() {
+        let (w, h) = (13usize, 7usize);
+        let guide = Raster::from_fn(w as u32, h as u32, |x, y| {
+            ((x * 37 + y * 11) % 50) as f32 * 4.0
+        });
+        let coarse = EdgeWeights::new(&guide, 24.0, 20.0).repeated(2);
+        let fine = EdgeWeights::new(&guide, 2.0, 20.0).repeated(2);
+        let confidence: Vec<f32> = (0..w * h)
+            .map(|i| 0.01 + ((i * 7) % 5) as f32 * 0.2)
+            .collect();
+        let slices: Vec<Vec<f32>> = (0..LANES)
+            .map(|l| (0..w * h).map(|i| ((i * (l + 3)) % 17) as f32).collect())
+            .collect();
+        let lanes = || -> Vec<Lane> {
+            (0..w * h)
+                .map(|i| std::array::from_fn(|l| slices[l][i]))
+                .collect()
+        };
+        let blend = Aggregation {
+            coarse: &coarse,
+            fine: Some((&fine, 0.3)),
+        };
+        let normalised = Normalised::new(&blend, confidence.clone());
+        let mut got = lanes();
+        let mut spare = lanes();
+        normalised.apply(&mut got, &mut spare);
+        let filtered = |weights: &EdgeWeights, s: &[f32]| {
+            let mut s = s.to_vec();
+            weights.filter_weighted(&mut s, &confidence, &weights.normaliser(&confidence));
+            s
+        };
+        for (l, s) in slices.iter().enumerate() {
+            let (a, b) = (filtered(&coarse, s), filtered(&fine, s));
+            for i in 0..w * h {
+                assert!(
+                    (got[i][l] - (0.7 * a[i] + 0.3 * b[i])).abs() < 1e-3,
+                    "{l} {i}"
+                );
+            }
+        }
+        // Without a fine filter: the coarse filter alone.
+        let plain = Aggregation {
+            coarse: &coarse,
+            fine: None,
+        };
+        let mut got = lanes();
+        Normalised::new(&plain, confidence.clone()).apply(&mut got, &mut []);
+        for (l, s) in slices.iter().enumerate() {
+            let a = filtered(&coarse, s);
+            for i in 0..w * h {
+                assert!((got[i][l] - a[i]).abs() < 1e-3);
+            }
+        }
+        // The two filters differ, or the blend check above would prove nothing.
+        assert!((0..w * h).any(|i| {
+            (filtered(&fine, &slices[0])[i] - filtered(&coarse, &slices[0])[i]).abs() > 0.5
+        }));
     }
 
     #[test]
