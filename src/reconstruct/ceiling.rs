@@ -40,11 +40,18 @@ pub fn wall_contacts(
     wall_q: &[DVec3],
     k_grid: &Intrinsics,
 ) -> Vec<DVec3> {
-    contact::boundary_contacts(mask, bbox, k_grid, 0, |x, y| {
-        usize::from(*walls.get(x, y))
-            .checked_sub(1)
-            .and_then(|j| wall_q.get(j).copied())
-    })
+    contact::boundary_contacts(
+        mask,
+        bbox,
+        k_grid,
+        0,
+        |x, y| {
+            usize::from(*walls.get(x, y))
+                .checked_sub(1)
+                .and_then(|j| wall_q.get(j).copied())
+        },
+        |_, _, _| true,
+    )
 }
 
 /// The level plane (`qᵀX = 1`, camera frame, `up` the camera-frame world up) through the wall-top

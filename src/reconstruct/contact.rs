@@ -47,7 +47,8 @@ const LINE_MIN_SPREAD_M: f64 = 0.2;
 
 /// The camera-frame points where the region `mask` (on a grid with intrinsics `k_grid`, box
 /// `bbox` = `[x0, y0, x1, y1)`) meets neighbours of known plane: for each mask pixel with a
-/// 4-neighbour outside the mask, the first pixel in that direction, at most `max_gap` pixels past
+/// 4-neighbour outside the mask in a direction `accept_step(x, y, (dx, dy))` accepts, the first
+/// pixel in that direction, at most `max_gap` pixels past
 /// the neighbour and before the mask resumes, for which `plane_at` gives a plane (`qᵀX = 1`); the
 /// ray through the midpoint of the two pixels intersected with that plane, where it lies ahead.
 pub fn boundary_contacts(
@@ -56,6 +57,7 @@ pub fn boundary_contacts(
     k_grid: &Intrinsics,
     max_gap: u32,
     plane_at: impl Fn(u32, u32) -> Option<DVec3>,
+    accept_step: impl Fn(u32, u32, (i32, i32)) -> bool,
 ) -> Vec<DVec3> {
     let (w, h) = mask.size();
     let [x0, y0, x1, y1] = bbox;
@@ -66,6 +68,9 @@ pub fn boundary_contacts(
                 continue;
             }
             for (dx, dy) in [(1i32, 0i32), (-1, 0), (0, 1), (0, -1)] {
+                if !accept_step(x, y, (dx, dy)) {
+                    continue;
+                }
                 for step in 1..=1 + max_gap as i32 {
                     let (xx, yy) = (x as i32 + dx * step, y as i32 + dy * step);
                     if xx < 0 || yy < 0 || xx >= w as i32 || yy >= h as i32 {
@@ -114,9 +119,54 @@ pub fn floor_contacts(
     k_grid: &Intrinsics,
     floor_q: DVec3,
 ) -> Vec<DVec3> {
-    boundary_contacts(mask, bbox, k_grid, FLOOR_CONTACT_MAX_GAP, |x, y| {
-        (*floor.get(x, y)).then_some(floor_q)
-    })
+    boundary_contacts(
+        mask,
+        bbox,
+        k_grid,
+        FLOOR_CONTACT_MAX_GAP,
+        |x, y| (*floor.get(x, y)).then_some(floor_q),
+        |_, _, _| true,
+    )
+}
+
+/// A step to a neighbouring grid pixel goes "below" when its viewing direction turns within 60° of
+/// the world down (the cosine).
+const BELOW_MIN_COS: f64 = 0.5;
+
+/// The [`floor_contacts`] where the floor lies below the region in the image (the step to it
+/// turns the viewing ray towards the world down, `up` the camera-frame world up): where a wall
+/// stands on the floor. The floor seen beside a region is not where it stands: in seed-3 frame 239
+/// a blank wall held the lamp's pole, and the floor either side of the pole gave a line of contacts
+/// running away from the camera, so that no floor line held half of them and the wall was
+/// dropped. On 100-frame subsets (seeds 5 / 1 / 3 / 7) plane AP 0.744 / 0.636 / 0.724 / 0.610 →
+/// 0.749 / 0.636 / 0.738 / 0.611, AP@0.2 m 0.661 / 0.576 / 0.615 / 0.497 → 0.671 / 0.576 / 0.639 /
+/// 0.507, stitched AbsRel 0.0204 / 0.0749 / 0.0538 / 0.0371 → 0.0189 / 0.0749 / 0.0490 / 0.0368;
+/// within 30° or 72° of down, the same. Used for the floor lines and refits only: counting only
+/// these for standing on the floor (`FACE_MIN_FLOOR_CONTACTS`) cost semantic mAP (seed 3 0.593 →
+/// 0.551), and for the merge veto (`CONTACTS_APART_FRACTION`) seed-7 AP@0.2 m (0.507 → 0.500).
+pub fn floor_contacts_below(
+    mask: &Raster<bool>,
+    bbox: [u32; 4],
+    floor: &Raster<bool>,
+    k_grid: &Intrinsics,
+    floor_q: DVec3,
+    up: DVec3,
+) -> Vec<DVec3> {
+    boundary_contacts(
+        mask,
+        bbox,
+        k_grid,
+        FLOOR_CONTACT_MAX_GAP,
+        |x, y| (*floor.get(x, y)).then_some(floor_q),
+        |x, y, (dx, dy)| {
+            let from = k_grid.ray(f64::from(x), f64::from(y)).normalize_or_zero();
+            let to = k_grid
+                .ray(f64::from(x) + f64::from(dx), f64::from(y) + f64::from(dy))
+                .normalize_or_zero();
+            let step = to - from;
+            step.dot(-up) > BELOW_MIN_COS * step.length()
+        },
+    )
 }
 
 /// A plane refitted to its floor contact.
@@ -608,6 +658,26 @@ mod tests {
                 "gap {gap}: {pts:?}"
             );
         }
+    }
+
+    #[test]
+    fn contacts_below_leave_out_the_floor_seen_beside_a_region() {
+        // A pole (columns 4–5, rows 0–7) with floor below it (rows 8–9) and either side of it
+        // (rows 5–9), camera upright (world up −y).
+        let k = Intrinsics::new(100.0, 100.0, 4.5, 4.5, 10, 10).unwrap();
+        let mask = Raster::from_fn(10, 10, |x, y| (4..6).contains(&x) && y < 8);
+        let floor = Raster::from_fn(10, 10, |x, y| !(4..6).contains(&x) && y >= 5 || y >= 8);
+        let floor_q = DVec3::new(0.0, 1.0 / 1.5, 0.0);
+        let all = floor_contacts(&mask, [0, 0, 10, 10], &floor, &k, floor_q);
+        let below = floor_contacts_below(&mask, [0, 0, 10, 10], &floor, &k, floor_q, -DVec3::Y);
+        // Beside: rows 5–7 on both sides of both columns' outer edges (3 × 2); below: 2.
+        assert_eq!(all.len(), 8, "{all:?}");
+        assert_eq!(below.len(), 2, "{below:?}");
+        // The ray through row 7.5 is 3 pixels below the centre row: depth 1.5·100/3 = 50.
+        assert!(below.iter().all(|p| (p.z - 50.0).abs() < 1e-6), "{below:?}");
+        // A camera rolled 90° (world up +x in the image): below is then to the right.
+        let rolled = floor_contacts_below(&mask, [0, 0, 10, 10], &floor, &k, floor_q, -DVec3::X);
+        assert_eq!(rolled.len(), 3, "{rolled:?}");
     }
 
     /// Floor points (y = 1.5) along the segment from `a` to `b` (x, z), `n` of them.

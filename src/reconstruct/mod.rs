@@ -1089,8 +1089,13 @@ fn reconstruct_with_up(
             if !upright && tilt >= (90.0 - LEVEL_DEG).to_radians() {
                 continue;
             }
-            let contacts = contact::floor_contacts(&k.mask, k.bbox, &floor_mask, &k_grid, floor_q);
-            k.on_floor = floor_of_stream && contacts.len() >= FACE_MIN_FLOOR_CONTACTS;
+            // Standing on the floor counts the floor seen beside a region too; its floor line
+            // comes only from where the floor lies below it (`contact::floor_contacts_below`).
+            k.on_floor = floor_of_stream
+                && contact::floor_contacts(&k.mask, k.bbox, &floor_mask, &k_grid, floor_q).len()
+                    >= FACE_MIN_FLOOR_CONTACTS;
+            let contacts =
+                contact::floor_contacts_below(&k.mask, k.bbox, &floor_mask, &k_grid, floor_q, up);
             // The upright plane of the line the region stands on, held to the wall directions
             // where near, with its normal; `None` where its pixels' MVS depth disagrees even
             // roughly (an occlusion edge: the floor seen far behind the region).
