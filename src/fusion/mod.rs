@@ -147,8 +147,19 @@ pub struct FusionConfig {
     /// precision on four rooms 0.804; 10 gave 0.685, 15 gave 0.560). 90 turns it off.
     pub found_max_sigma_deg: f64,
     /// The angle gate of an association is widened by this many times the observation's normal
-    /// standard error, so an uncertain sighting can still join the plane its points lie on.
+    /// standard error, so an uncertain sighting can still join the plane its points lie on …
     pub obs_sigma_gate: f64,
+    /// … by at most this many degrees. By default 10: uncapped, sightings with a standard error
+    /// of 20° widened the gate to 50°, and per-frame planes of a neighbouring face 25–40° off
+    /// joined a seed-5 box face (GT azimuth 21° off the walls), whose fit then turned 17° away and
+    /// was never confirmed (or, once the reconstruction's floor lines took only the floor below a
+    /// region, confirmed 15° off as a false plane). On the four 300-frame rooms (seeds 5 / 1 / 3 /
+    /// 7), map precision 0.875 / 1.0 / 1.0 / 0.909 → 1.0 on all four, recall 0.556 / 0.545 /
+    /// 0.500 / 0.706 → 0.611 / 0.545 / 0.500 / 0.706 (the box face matches). Before that
+    /// reconstruction change the cap cost seed 5 a sofa face whose few sightings from one spot
+    /// were confirmed only with the uncertain ones that joined from elsewhere, and 5° gave the
+    /// same map as 10°.
+    pub obs_sigma_gate_max_deg: f64,
     /// An observation's point weights are scaled by `1 / (1 + (σ / this)²)` (σ its normal
     /// standard error, degrees): uncertain sightings add extent but barely move the fit.
     /// 0 turns the scaling off.
@@ -199,6 +210,7 @@ impl Default for FusionConfig {
             manhattan_snap_deg: 12.0,
             found_max_sigma_deg: 7.0,
             obs_sigma_gate: 2.0,
+            obs_sigma_gate_max_deg: 10.0,
             obs_sigma_weight_deg: 5.0,
         }
     }
@@ -901,7 +913,9 @@ impl PlaneMap {
                 };
                 let g = self.test(plane, obs.plane.normal, &samples);
                 let (ga, go) = (
-                    self.angle_gate(plane) + self.config.obs_sigma_gate * obs.normal_sigma_rad,
+                    self.angle_gate(plane)
+                        + (self.config.obs_sigma_gate * obs.normal_sigma_rad)
+                            .min(self.config.obs_sigma_gate_max_deg.to_radians()),
                     self.offset_gate(plane, obs.median_depth_m),
                 );
                 if g.angle_rad < ga && g.distance_m < go && g.overlap >= self.config.min_overlap {
@@ -1692,23 +1706,23 @@ mod tests {
 
     #[test]
     fn an_uncertain_sighting_never_starts_a_plane_but_joins_the_one_its_points_lie_on() {
-        // A 3 m × 0.12 m stripe on the wall y = 2 whose normal is 30° off across it (a thin
+        // A 3 m × 0.12 m stripe on the wall y = 2 whose normal is `tilt_deg` off across it (a thin
         // stripe does not fix its tilt), with a standard error of 20°: its points stay within
         // 6 cm of the wall.
-        let stripe = |frame_id| {
-            let mut o = tilted_rect(frame_id, 30.0, DVec3::new(0.0, 2.0, 0.5), (3.0, 0.12));
+        let stripe = |frame_id, tilt_deg| {
+            let mut o = tilted_rect(frame_id, tilt_deg, DVec3::new(0.0, 2.0, 0.5), (3.0, 0.12));
             o.normal_sigma_rad = 20f64.to_radians();
             o
         };
-        let turn_after_stripes = |config: FusionConfig| {
+        let turn_after_stripes = |config: FusionConfig, tilt_deg: f64| {
             let mut map = PlaneMap::new(config);
-            map.integrate(&[stripe(0)]);
+            map.integrate(&[stripe(0, tilt_deg)]);
             assert!(map.is_empty(), "an uncertain sighting started a plane");
             for f in 1..3 {
                 map.integrate(&[tilted_obs(f, 0.0, None)]);
             }
             for f in 3..6 {
-                map.integrate(&[stripe(f)]);
+                map.integrate(&[stripe(f, tilt_deg)]);
             }
             let planes: Vec<&GlobalPlane> = map.planes().collect();
             assert_eq!(planes.len(), 1);
@@ -1717,24 +1731,41 @@ mod tests {
                 planes[0].plane.normal.dot(DVec3::NEG_Y).acos().to_degrees(),
             )
         };
-        // The gate is 10° + 2 × 20°, so the stripes join the wall; each weighs 1 / (1 + (20/5)²)
-        // of a certain sighting's points, and the wall turns by 0.014° instead of 0.20°.
-        let (observations, weighted) = turn_after_stripes(config());
-        assert_eq!(observations, 5);
-        let (_, unweighted) = turn_after_stripes(FusionConfig {
-            obs_sigma_weight_deg: 0.0,
+        let widened = FusionConfig {
+            obs_sigma_gate: 2.0,
             ..config()
-        });
+        };
+        // The gate is 10° + min(2 × 20°, 10°), so stripes 15° off join the wall; each weighs
+        // 1 / (1 + (20/5)²) of a certain sighting's points, so the wall barely turns.
+        let (observations, weighted) = turn_after_stripes(widened, 15.0);
+        assert_eq!(observations, 5);
+        let (_, unweighted) = turn_after_stripes(
+            FusionConfig {
+                obs_sigma_weight_deg: 0.0,
+                ..widened
+            },
+            15.0,
+        );
         assert!(
-            weighted < 0.1 && unweighted > 10.0 * weighted,
+            weighted < 0.05 && unweighted > 10.0 * weighted,
             "turned {weighted}° weighted, {unweighted}° not"
         );
-        // Without the widening the stripes are too far off in angle and are dropped.
-        let (observations, _) = turn_after_stripes(FusionConfig {
-            obs_sigma_gate: 0.0,
-            ..config()
-        });
+        // Without the widening they are too far off in angle and are dropped …
+        let (observations, _) = turn_after_stripes(
+            FusionConfig {
+                obs_sigma_gate: 0.0,
+                ..widened
+            },
+            15.0,
+        );
         assert_eq!(observations, 2);
+        // … and so are stripes 30° off, beyond the widening's cap, which joined when uncapped.
+        assert_eq!(turn_after_stripes(widened, 30.0).0, 2);
+        let uncapped = FusionConfig {
+            obs_sigma_gate_max_deg: 90.0,
+            ..widened
+        };
+        assert_eq!(turn_after_stripes(uncapped, 30.0).0, 5);
     }
 
     #[test]
