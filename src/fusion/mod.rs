@@ -64,6 +64,16 @@ pub struct FusionConfig {
     /// Two planes touching in at least this many sampled cells (or `min_overlap` of them) are
     /// merged when their geometry agrees.
     pub merge_min_cells: usize,
+    /// … or, passing the same angle and offset gates, lie side by side: at least
+    /// `merge_min_cells` sampled cells within this many cells of the other's extent. By default 8
+    /// (40 cm): from frame 177 on, the seed-3 camera saw a part of wall 3 that its confirmed
+    /// plane's extent did not reach; a second, tentative plane a few cm nearer took the next 200
+    /// sightings, never overlapped the first and never merged (four 300-frame rooms, seeds 5 / 1 /
+    /// 3 / 7: map F-score 0.835 / 0.846 / 0.739 / 0.868 → 0.835 / 0.846 / 0.808 / 0.868, seed-3
+    /// offset error 2.47 → 1.82 cm; 20 cm (4) gave the same). The pair is found through the voxel
+    /// index, so only pieces reaching into a common voxel (`index_voxel_m`) are tried. 0 turns it
+    /// off.
+    pub merge_adjacent_radius_cells: i32,
     /// Observations before a plane is confirmed.
     pub confirm_observations: u32,
     /// … and the cameras that saw it must lie at least this far apart, m: an MVS error repeats
@@ -190,6 +200,7 @@ impl Default for FusionConfig {
             min_overlap: 0.1,
             overlap_radius_cells: 2,
             merge_min_cells: 10,
+            merge_adjacent_radius_cells: 8,
             confirm_observations: 5,
             confirm_view_span_m: 0.5,
             confirm_parallax: 0.2,
@@ -1144,10 +1155,21 @@ impl PlaneMap {
         let offset_gate = self.config.offset_gate_m
             + self.config.offset_gate_per_m * depth_m
             + 2.0 * small.offset_sigma_m().max(large.offset_sigma_m());
+        // Coplanar pieces that do not overlap but lie side by side: one wall seen in two parts.
+        let adjacent = || {
+            let r = self.config.merge_adjacent_radius_cells;
+            r > 0
+                && samples
+                    .iter()
+                    .filter(|p| large.extent.near(large.extent.cell_of(**p), r))
+                    .count()
+                    >= self.config.merge_min_cells
+        };
         g.angle_rad < angle_gate
             && g.distance_m < offset_gate
             && (g.overlap >= self.config.min_overlap
-                || g.near_samples >= self.config.merge_min_cells)
+                || g.near_samples >= self.config.merge_min_cells
+                || adjacent())
     }
 
     fn create(&mut self, obs: &PlaneObservation) -> u64 {
@@ -1766,6 +1788,31 @@ mod tests {
             ..widened
         };
         assert_eq!(turn_after_stripes(uncapped, 30.0).0, 5);
+    }
+
+    #[test]
+    fn two_parts_of_one_wall_seen_apart_merge_once_side_by_side() {
+        // The wall y = 2 seen first over x ∈ [0, 1.2], then over x ∈ [1.35, 2.35] (a 15 cm gap,
+        // beyond the association's overlap radius of 10 cm; both reach into the index voxel
+        // x ∈ [1, 1.5), which is how the merge finds them), 2 cm nearer; and a parallel face 15 cm
+        // nearer, beyond the offset gate.
+        let planes_after = |config: FusionConfig, shift: f64| {
+            let mut map = PlaneMap::new(config);
+            for f in 0..3 {
+                map.integrate(&[wall(f, 0.0, 1.2, 0.0)]);
+            }
+            for f in 3..6 {
+                map.integrate(&[wall(f, 1.35, 1.0, shift)]);
+            }
+            map.len()
+        };
+        assert_eq!(planes_after(config(), -0.02), 1);
+        let apart = FusionConfig {
+            merge_adjacent_radius_cells: 0,
+            ..config()
+        };
+        assert_eq!(planes_after(apart, -0.02), 2);
+        assert_eq!(planes_after(config(), -0.15), 2);
     }
 
     #[test]
