@@ -119,13 +119,25 @@ pub fn floor_contacts(
     k_grid: &Intrinsics,
     floor_q: DVec3,
 ) -> Vec<DVec3> {
+    floor_contacts_where(mask, bbox, floor, k_grid, floor_q, |_, _, _| true)
+}
+
+/// [`floor_contacts`] in the directions `accept_step` accepts (see [`boundary_contacts`]).
+fn floor_contacts_where(
+    mask: &Raster<bool>,
+    bbox: [u32; 4],
+    floor: &Raster<bool>,
+    k_grid: &Intrinsics,
+    floor_q: DVec3,
+    accept_step: impl Fn(u32, u32, (i32, i32)) -> bool,
+) -> Vec<DVec3> {
     boundary_contacts(
         mask,
         bbox,
         k_grid,
         FLOOR_CONTACT_MAX_GAP,
         |x, y| (*floor.get(x, y)).then_some(floor_q),
-        |_, _, _| true,
+        accept_step,
     )
 }
 
@@ -152,21 +164,14 @@ pub fn floor_contacts_below(
     floor_q: DVec3,
     up: DVec3,
 ) -> Vec<DVec3> {
-    boundary_contacts(
-        mask,
-        bbox,
-        k_grid,
-        FLOOR_CONTACT_MAX_GAP,
-        |x, y| (*floor.get(x, y)).then_some(floor_q),
-        |x, y, (dx, dy)| {
-            let from = k_grid.ray(f64::from(x), f64::from(y)).normalize_or_zero();
-            let to = k_grid
-                .ray(f64::from(x) + f64::from(dx), f64::from(y) + f64::from(dy))
-                .normalize_or_zero();
-            let step = to - from;
-            step.dot(-up) > BELOW_MIN_COS * step.length()
-        },
-    )
+    floor_contacts_where(mask, bbox, floor, k_grid, floor_q, |x, y, (dx, dy)| {
+        let from = k_grid.ray(f64::from(x), f64::from(y)).normalize_or_zero();
+        let to = k_grid
+            .ray(f64::from(x) + f64::from(dx), f64::from(y) + f64::from(dy))
+            .normalize_or_zero();
+        let step = to - from;
+        step.dot(-up) > BELOW_MIN_COS * step.length()
+    })
 }
 
 /// A plane refitted to its floor contact.
