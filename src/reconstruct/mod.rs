@@ -573,8 +573,7 @@ fn reconstruct_with_up(
     let up_cam: Option<DVec3> = world_up.map(|u| pose.rotation.transpose() * u);
     let split_det = split::split_two_plane_regions(
         det,
-        |k| {
-            let inst = &det.instances[k];
+        |inst| {
             let (xs, ys) = inst.grid_box(det.scale);
             let mut points = Vec::new();
             for y in ys {

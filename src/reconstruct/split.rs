@@ -323,64 +323,81 @@ where
     (two_residual <= gates.max_residual_ratio * one_residual).then_some(split)
 }
 
+/// Passes of [`split_two_plane_regions`]: the halves of a cut are tried again, so a region over
+/// three faces (a sofa's seat, front and arm) is cut twice. Against one pass, on 100-frame subsets
+/// of four 300-frame rooms (seeds 5 / 1 / 3 / 7) plane AP 0.749 / 0.636 / 0.738 / 0.611 →
+/// 0.760 / 0.635 / 0.738 / 0.611 and seed-5 semantic mAP 0.585 → 0.603; on the full rooms seed-5
+/// map recall 0.611 → 0.667. Three passes gave the same as two.
+const SPLIT_PASSES: usize = 2;
+
 /// The detections with every region that lies on two planes cut in two (the new halves appended
-/// to the instances, the labels updated), `None` where nothing was cut. `points(k)` gives the
-/// reliable points of instance `k`, `ray(x, y)` the ray of a grid pixel.
+/// to the instances, the labels updated, and the halves tried again, up to [`SPLIT_PASSES`]),
+/// `None` where nothing was cut. `points(inst)` gives the reliable points of an instance,
+/// `ray(x, y)` the ray of a grid pixel.
 pub fn split_two_plane_regions(
     det: &Detections,
-    points: impl Fn(usize) -> Vec<RayPoint>,
+    points: impl Fn(&PlaneInstance) -> Vec<RayPoint>,
     ray: impl Fn(u32, u32) -> DVec3,
     up: Option<DVec3>,
 ) -> Option<Detections> {
-    let mut cuts: Vec<(usize, TwoPlanes)> = Vec::new();
-    for (k, inst) in det.instances.iter().enumerate() {
-        let (xs, ys) = inst.grid_box(det.scale);
-        let rays = || {
-            ys.clone().flat_map(|y| {
-                let xs = xs.clone();
-                let ray = &ray;
-                xs.filter(move |&x| *inst.mask.get(x, y))
-                    .map(move |x| ray(x, y))
-            })
-        };
-        if let Some(split) = two_planes(&points(k), rays, up) {
-            cuts.push((k, split));
+    let mut out: Option<Detections> = None;
+    let mut candidates: Vec<usize> = (0..det.instances.len()).collect();
+    for _ in 0..SPLIT_PASSES {
+        let current = out.as_ref().unwrap_or(det);
+        let mut cuts: Vec<(usize, TwoPlanes)> = Vec::new();
+        for &k in &candidates {
+            let inst = &current.instances[k];
+            let (xs, ys) = inst.grid_box(current.scale);
+            let rays = || {
+                ys.clone().flat_map(|y| {
+                    let xs = xs.clone();
+                    let ray = &ray;
+                    xs.filter(move |&x| *inst.mask.get(x, y))
+                        .map(move |x| ray(x, y))
+                })
+            };
+            if let Some(split) = two_planes(&points(inst), rays, up) {
+                cuts.push((k, split));
+            }
         }
-    }
-    if cuts.is_empty() {
-        return None;
-    }
-    let mut out = det.clone();
-    for (k, split) in cuts {
-        let inst = &det.instances[k];
-        let (w, h) = inst.mask.size();
-        let (xs, ys) = inst.grid_box(det.scale);
-        let within = [xs.start, ys.start, xs.end, ys.end];
-        let mut a = Raster::filled(w, h, false);
-        let mut b = Raster::filled(w, h, false);
-        for y in ys {
-            for x in xs.clone() {
-                if *inst.mask.get(x, y) {
-                    let half = if split.on_a(ray(x, y)) {
-                        &mut a
-                    } else {
-                        &mut b
-                    };
-                    *half.get_mut(x, y) = true;
+        if cuts.is_empty() {
+            break;
+        }
+        let mut next = current.clone();
+        candidates.clear();
+        for (k, split) in cuts {
+            let inst = &current.instances[k];
+            let (w, h) = inst.mask.size();
+            let (xs, ys) = inst.grid_box(current.scale);
+            let within = [xs.start, ys.start, xs.end, ys.end];
+            let mut a = Raster::filled(w, h, false);
+            let mut b = Raster::filled(w, h, false);
+            for y in ys {
+                for x in xs.clone() {
+                    if *inst.mask.get(x, y) {
+                        let half = if split.on_a(ray(x, y)) {
+                            &mut a
+                        } else {
+                            &mut b
+                        };
+                        *half.get_mut(x, y) = true;
+                    }
                 }
             }
-        }
-        let new_label = out.instances.len() as u32;
-        for (l, m) in out.labels.as_mut_slice().iter_mut().zip(b.as_slice()) {
-            if *m {
-                *l = new_label;
+            let new_label = next.instances.len() as u32;
+            for (l, m) in next.labels.as_mut_slice().iter_mut().zip(b.as_slice()) {
+                if *m {
+                    *l = new_label;
+                }
             }
+            next.instances[k] = PlaneInstance::from_mask(a, within, current.scale);
+            next.instances
+                .push(PlaneInstance::from_mask(b, within, current.scale));
+            candidates.extend([k, new_label as usize]);
         }
-        out.instances[k] = PlaneInstance::from_mask(a, within, det.scale);
-        out.instances
-            .push(PlaneInstance::from_mask(b, within, det.scale));
+        out = Some(next);
     }
-    Some(out)
+    out
 }
 
 #[cfg(test)]
@@ -418,6 +435,75 @@ mod tests {
             }
         }
         (points, left, right)
+    }
+
+    /// A 60×40 grid (focal length 100, centre (30, 20)) seeing one fold of three faces, 20
+    /// columns each: a face 2 m away facing the camera between two faces turned 60° from it, which
+    /// meet it in columns 20 and 40.
+    fn three_faces(x: u32) -> DVec3 {
+        let (sin, cos) = 60f64.to_radians().sin_cos();
+        let side = |n: DVec3| n / n.dot(DVec3::new(0.2 * n.x.signum(), 0.0, 2.0));
+        match x {
+            0..20 => side(DVec3::new(-sin, 0.0, cos)),
+            20..40 => DVec3::new(0.0, 0.0, 0.5),
+            _ => side(DVec3::new(sin, 0.0, cos)),
+        }
+    }
+
+    #[test]
+    fn a_region_over_three_faces_is_cut_until_each_part_lies_on_one() {
+        let ray = |x: u32, y: u32| {
+            DVec3::new(
+                (f64::from(x) - 30.0) / 100.0,
+                (f64::from(y) - 20.0) / 100.0,
+                1.0,
+            )
+        };
+        let (w, h) = (60u32, 40u32);
+        let det = Detections {
+            frame_id: 0,
+            scale: 1,
+            labels: Raster::filled(w, h, 0),
+            instances: vec![PlaneInstance::from_mask(
+                Raster::filled(w, h, true),
+                [0, 0, w, h],
+                1,
+            )],
+        };
+        let points = |inst: &PlaneInstance| {
+            let mut points = Vec::new();
+            for y in 0..h {
+                for x in 0..w {
+                    if *inst.mask.get(x, y) {
+                        let r = ray(x, y);
+                        let s = three_faces(x).dot(r);
+                        assert!(s > 0.0, "every face lies in front of the camera");
+                        points.push(RayPoint { x, y, r, s });
+                    }
+                }
+            }
+            points
+        };
+        let out = split_two_plane_regions(&det, points, ray, None).expect("cut");
+        let parts: Vec<&PlaneInstance> = out.instances.iter().filter(|i| i.area() > 0).collect();
+        assert!(parts.len() >= 3, "{} parts", parts.len());
+        // Each part lies on one face (the edge columns 20 and 40 belong to both).
+        for part in parts {
+            let mut on_face = [0usize; 3];
+            for y in 0..h {
+                for x in (0..w).filter(|x| *x != 20 && *x != 40) {
+                    if *part.mask.get(x, y) {
+                        on_face[(x / 20) as usize] += 1;
+                    }
+                }
+            }
+            let total: usize = on_face.iter().sum();
+            let most = on_face.iter().max().copied().unwrap_or(0);
+            assert!(
+                most as f64 >= 0.95 * total as f64,
+                "a part over {on_face:?}"
+            );
+        }
     }
 
     #[test]
