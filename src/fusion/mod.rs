@@ -153,8 +153,14 @@ pub struct FusionConfig {
     /// An observation whose normal standard error (`PlaneObservation::normal_sigma_rad`) exceeds
     /// this many degrees may join a plane but never starts one: on 300-frame synthetic rooms
     /// (seeds 1, 5, 7), per-frame planes with a standard error of 5–10° are more than 10° off in
-    /// 10–54 % of cases, beyond 10° in 56–95 %, under 5° in at most 3 %. By default 7 (mean map
-    /// precision on four rooms 0.804; 10 gave 0.685, 15 gave 0.560). 90 turns it off.
+    /// 10–54 % of cases, beyond 10° in 56–95 %, under 5° in at most 3 %. By default 8: at first 7
+    /// (mean map precision on four rooms 0.804; 10 gave 0.685, 15 gave 0.560); later, with
+    /// tighter gates elsewhere, 8 let a seed-7 sofa front start its plane from two sightings of
+    /// 7.3° and 7.8° at frames 35–37, which the sightings of frames 210–233 then joined from 4 m
+    /// away (four 300-frame rooms, seeds 5 / 1 / 3 / 7: map recall 0.667 / 0.545 / 0.500 / 0.706
+    /// → 0.667 / 0.545 / 0.500 / 0.765, precision 1.0 / 1.0 / 1.0 / 0.909 → 1.0 / 1.0 / 1.0 /
+    /// 0.917), and 9 brought in seed-3 wall 2 (recall 0.583) but a false seed-1 wall 30° off the
+    /// walls (precision 0.800). 90 turns it off.
     pub found_max_sigma_deg: f64,
     /// The angle gate of an association is widened by this many times the observation's normal
     /// standard error, so an uncertain sighting can still join the plane its points lie on …
@@ -219,7 +225,7 @@ impl Default for FusionConfig {
             simplify_cells: 0.75,
             gravity_snap_deg: 15.0,
             manhattan_snap_deg: 12.0,
-            found_max_sigma_deg: 7.0,
+            found_max_sigma_deg: 8.0,
             obs_sigma_gate: 2.0,
             obs_sigma_gate_max_deg: 10.0,
             obs_sigma_weight_deg: 5.0,
@@ -1651,7 +1657,7 @@ mod tests {
 
     #[test]
     fn only_certain_sightings_confirm_an_unusual_orientation() {
-        // Every other sighting has a normal standard error above `found_max_sigma_deg` (7°): it
+        // Every other sighting has a normal standard error above `found_max_sigma_deg` (8°): it
         // joins the plane the first one started but does not vouch for its orientation.
         let confirmed_at = |turn_deg: f64| {
             confirmation_frame(16, |f| {
