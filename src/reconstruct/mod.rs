@@ -950,6 +950,22 @@ fn reconstruct_with_up(
         // frames) only finds corners (see `split_corner`); every other rule here waits.
         let floor_of_stream = stream_height.is_some();
         let floor_q = -up / floor_h;
+        // The median residual of a region's pixels to the stream's floor, where nearly every
+        // pixel's ray meets the floor ahead (a wall reaching above the horizon has no floor
+        // residual).
+        let floor_residual = |k: &Kept| -> Option<f32> {
+            let mut residuals = Residuals::default();
+            let mut total = 0usize;
+            for (x, y) in k.pixels() {
+                total += 1;
+                if let Some(r) = residual_at(floor_q, x, y) {
+                    residuals.push(r, reliable_at(x, y));
+                }
+            }
+            (residuals.all.len() as f64 >= ON_FLOOR_MIN_SHARE * total as f64)
+                .then(|| residuals.median(config.min_reliable_fraction))
+                .flatten()
+        };
         // A region that fits no plane of its own, or only one that is not upright, but whose
         // pixels mostly lie on the stream's floor is floor.
         // - Slanted: the pooled plane of a floor region holding a few table-leg or clutter pixels
@@ -978,21 +994,7 @@ fn reconstruct_with_up(
             .iter_mut()
             .filter(|k| floor_of_stream && (!k.planar || may_be_floor(k.q)))
         {
-            let mut residuals = Residuals::default();
-            let mut total = 0usize;
-            for (x, y) in k.pixels() {
-                total += 1;
-                if let Some(r) = residual_at(floor_q, x, y) {
-                    residuals.push(r, reliable_at(x, y));
-                }
-            }
-            // Nearly every pixel's ray must meet the floor ahead (not a wall reaching above the
-            // horizon).
-            if residuals.all.len() as f64 >= ON_FLOOR_MIN_SHARE * total as f64
-                && residuals
-                    .median(config.min_reliable_fraction)
-                    .is_some_and(|r| r <= config.planarity_gate)
-            {
+            if floor_residual(k).is_some_and(|r| r <= config.planarity_gate) {
                 k.q = floor_q;
                 k.planar = true;
             }
@@ -1098,10 +1100,9 @@ fn reconstruct_with_up(
             // The upright plane of the line the region stands on, held to the wall directions
             // where near, with its normal; `None` where its pixels' MVS depth disagrees even
             // roughly (an occlusion edge: the floor seen far behind the region).
-            let on_floor_line = |k: &Kept, max_residual: f32| -> Option<(DVec3, bool, DVec3)> {
+            let on_floor_line = |k: &Kept, max_residual: f32| {
                 let line = contact::upright_plane_on_floor_line(up, &contacts)?;
                 settle_on_line(line, &contacts, &k.mask, k.bbox, max_residual)
-                    .map(|(q, held, line_n, _)| (q, held, line_n))
             };
             if !upright && !floor_of_stream {
                 continue;
@@ -1128,10 +1129,22 @@ fn reconstruct_with_up(
                 if pieces.len() == 2 {
                     corner_pieces.extend(pieces);
                     k.planar = false;
-                } else if let Some((q, held, line_n)) = on_floor_line(k, max_residual) {
-                    k.q = q;
-                    k.held = held;
-                    k.contact_normal = Some(line_n);
+                } else if let Some((q, held, line_n, line_residual)) =
+                    on_floor_line(k, max_residual)
+                {
+                    // A strip of floor beside the floor region (shaded apart from it) meets the
+                    // floor along a line too: where its pixels fit the floor at least as well as
+                    // the upright plane of that line, it is floor. Seed-7 room, frames 159–202: a
+                    // floor strip along a wall had been fused into a false 0.73 m² upright plane
+                    // (four 300-frame rooms: map precision 1.0 / 1.0 / 1.0 / 0.917 → 1.0 on all
+                    // four, subset AP unchanged).
+                    if floor_residual(k).is_some_and(|r| r <= line_residual) {
+                        k.q = floor_q;
+                    } else {
+                        k.q = q;
+                        k.held = held;
+                        k.contact_normal = Some(line_n);
+                    }
                     k.planar = true;
                 } else {
                     corner_pieces.extend(pieces);
@@ -1155,13 +1168,13 @@ fn reconstruct_with_up(
             // An upright plane off the wall directions whose contact line turns it further than a
             // refit may: plane MVS turned its azimuth (seed-5 far walls 30–35° off).
             let turned = if !k.held && refit.is_none_or(|f| f.line.is_none()) {
-                on_floor_line(k, TURNED_MAX_RESIDUAL).filter(|(_, _, line_n)| {
+                on_floor_line(k, TURNED_MAX_RESIDUAL).filter(|(_, _, line_n, _)| {
                     line_n.dot(k.q.normalize_or_zero()).abs() > TURNED_MAX_DEG.to_radians().cos()
                 })
             } else {
                 None
             };
-            if let Some((q, held, line_n)) = turned {
+            if let Some((q, held, line_n, _)) = turned {
                 k.q = q;
                 k.held = held;
                 k.contact_normal = Some(line_n);
@@ -3135,6 +3148,42 @@ mod tests {
                 .iter()
                 .all(|p| p.class != PlaneClass::Floor)
         );
+    }
+
+    /// A strip of floor (grid rows 33–38, the floor 3.2–4.9 m away) beyond the floor region
+    /// (rows 39–47), shaded apart from it: half its MVS inverse depths scatter ±10 % about the
+    /// floor's, half lie on a surface 2.5 m ahead, so it fits no plane, its pooled plane is some
+    /// 30° off level, and it meets the floor along a line. The upright plane on that line fits its
+    /// pixels (median residual about 0.19) worse than the floor does (0.10): it is floor, not a
+    /// face standing on the floor.
+    #[test]
+    fn a_strip_of_floor_that_fits_the_floor_better_than_its_floor_line_is_floor() {
+        let (mut stream, _) = stream_that_has_seen_the_floor();
+        let frame = floor_line_frame();
+        let floor = Vec3::new(0.0, 1.0 / 1.5, 0.0);
+        let det = row_bands(&[33..39, 39..48]);
+        let mvs = floor_line_mvs(&frame, |x, y| {
+            if y >= 39 {
+                floor
+            } else if (x * 7 + y * 3) % 20 < 10 {
+                floor * if (x + y) % 2 == 1 { 1.1 } else { 0.9 }
+            } else {
+                Vec3::new(0.0, 0.0, 1.0 / 2.5)
+            }
+        });
+        let rec = stream.reconstruct(&frame, &det, &mvs);
+        assert!(
+            rec.planes.iter().all(|p| p.class == PlaneClass::Floor),
+            "{:?}",
+            rec.planes.iter().map(|p| p.class).collect::<Vec<_>>()
+        );
+        let strip = rec
+            .planes
+            .iter()
+            .find(|p| *p.mask.get(30, 35))
+            .expect("the strip is kept");
+        let q = -strip.plane.p;
+        assert!((q - floor.as_dvec3()).length() < 1e-6, "{q:?}");
     }
 
     #[test]
