@@ -1098,8 +1098,9 @@ fn reconstruct_with_up(
             let contacts =
                 contact::floor_contacts_below(&k.mask, k.bbox, &floor_mask, &k_grid, floor_q, up);
             // The upright plane of the line the region stands on, held to the wall directions
-            // where near, with its normal; `None` where its pixels' MVS depth disagrees even
-            // roughly (an occlusion edge: the floor seen far behind the region).
+            // where near, with whether it was held, its line's normal and its pixels' median
+            // residual to it; `None` where their MVS depth disagrees even roughly (an occlusion
+            // edge: the floor seen far behind the region).
             let on_floor_line = |k: &Kept, max_residual: f32| {
                 let line = contact::upright_plane_on_floor_line(up, &contacts)?;
                 settle_on_line(line, &contacts, &k.mask, k.bbox, max_residual)
@@ -1137,7 +1138,7 @@ fn reconstruct_with_up(
                     // the upright plane of that line, it is floor. Seed-7 room, frames 159–202: a
                     // floor strip along a wall had been fused into a false 0.73 m² upright plane
                     // (four 300-frame rooms: map precision 1.0 / 1.0 / 1.0 / 0.917 → 1.0 on all
-                    // four, subset AP unchanged).
+                    // four; 100-frame subsets the same but for seed-3 AP@0.2 m 0.639 → 0.638).
                     if floor_residual(k).is_some_and(|r| r <= line_residual) {
                         k.q = floor_q;
                     } else {
