@@ -133,7 +133,13 @@ pub struct RegionConfig {
     /// 0.469 / 0.466 / 0.436 / 0.445 (2026-12-19). Regions that merge back when coplanar cost
     /// little; a window or a box face merged into the wall behind it is lost.
     pub k: f32,
-    /// Smallest region, detector-grid pixels. By default 60 (≈ 0.3 % of a 160×120 grid).
+    /// Smallest region, detector-grid pixels. By default 60 (≈ 0.3 % of a 160×120 grid): on the
+    /// 100-frame subsets (seeds 5 / 1 / 3 / 7, 2026-12-23) plane AP 0.760 / 0.635 / 0.738 / 0.611,
+    /// where 40 gave 0.761 / 0.632 / 0.735 / 0.613 (seed-7 semantic mAP 0.477 → 0.443) and 80 gave
+    /// 0.757 / 0.634 / 0.710 / 0.589. Smoothing the colour with a [1 2 1] tent on the grid before
+    /// segmenting (against the beat of fine stripes with the 4-pixel boxes) lost AP everywhere at
+    /// k = 400: 0.749 / 0.636 / 0.738 / 0.611 → 0.697 / 0.608 / 0.604 / 0.437, `synth_room1`
+    /// 0.296 → 0.233.
     pub min_size: u32,
 }
 
