@@ -324,8 +324,8 @@ where
 }
 
 /// Passes of [`split_two_plane_regions`]: the halves of a cut are tried again, so a region over
-/// three faces (a sofa's seat, front and arm) is cut twice. Against one pass, on 100-frame subsets
-/// of four 300-frame rooms (seeds 5 / 1 / 3 / 7) plane AP 0.749 / 0.636 / 0.738 / 0.611 →
+/// three faces (a sofa's back, seat and front) is cut twice. Against one pass, on 100-frame
+/// subsets of four 300-frame rooms (seeds 5 / 1 / 3 / 7) plane AP 0.749 / 0.636 / 0.738 / 0.611 →
 /// 0.760 / 0.635 / 0.738 / 0.611 and seed-5 semantic mAP 0.585 → 0.603; on the full rooms seed-5
 /// map recall 0.611 → 0.667. Three passes gave the same as two.
 const SPLIT_PASSES: usize = 2;
@@ -344,60 +344,72 @@ pub fn split_two_plane_regions(
     let mut candidates: Vec<usize> = (0..det.instances.len()).collect();
     for _ in 0..SPLIT_PASSES {
         let current = out.as_ref().unwrap_or(det);
-        let mut cuts: Vec<(usize, TwoPlanes)> = Vec::new();
-        for &k in &candidates {
-            let inst = &current.instances[k];
-            let (xs, ys) = inst.grid_box(current.scale);
-            let rays = || {
-                ys.clone().flat_map(|y| {
-                    let xs = xs.clone();
-                    let ray = &ray;
-                    xs.filter(move |&x| *inst.mask.get(x, y))
-                        .map(move |x| ray(x, y))
-                })
-            };
-            if let Some(split) = two_planes(&points(inst), rays, up) {
-                cuts.push((k, split));
-            }
-        }
+        let cuts: Vec<(usize, TwoPlanes)> = candidates
+            .iter()
+            .filter_map(|&k| {
+                let inst = &current.instances[k];
+                let (xs, ys) = inst.grid_box(current.scale);
+                let rays = || {
+                    ys.clone().flat_map(|y| {
+                        let xs = xs.clone();
+                        let ray = &ray;
+                        xs.filter(move |&x| *inst.mask.get(x, y))
+                            .map(move |x| ray(x, y))
+                    })
+                };
+                two_planes(&points(inst), rays, up).map(|split| (k, split))
+            })
+            .collect();
         if cuts.is_empty() {
             break;
         }
-        let mut next = current.clone();
+        // Cut in place: the detections are copied once, at the first cut.
+        let cut_det = out.get_or_insert_with(|| det.clone());
         candidates.clear();
         for (k, split) in cuts {
-            let inst = &current.instances[k];
-            let (w, h) = inst.mask.size();
-            let (xs, ys) = inst.grid_box(current.scale);
-            let within = [xs.start, ys.start, xs.end, ys.end];
-            let mut a = Raster::filled(w, h, false);
-            let mut b = Raster::filled(w, h, false);
-            for y in ys {
-                for x in xs.clone() {
-                    if *inst.mask.get(x, y) {
-                        let half = if split.on_a(ray(x, y)) {
-                            &mut a
-                        } else {
-                            &mut b
-                        };
-                        *half.get_mut(x, y) = true;
-                    }
-                }
-            }
-            let new_label = next.instances.len() as u32;
-            for (l, m) in next.labels.as_mut_slice().iter_mut().zip(b.as_slice()) {
-                if *m {
-                    *l = new_label;
-                }
-            }
-            next.instances[k] = PlaneInstance::from_mask(a, within, current.scale);
-            next.instances
-                .push(PlaneInstance::from_mask(b, within, current.scale));
-            candidates.extend([k, new_label as usize]);
+            let other = cut_in_two(cut_det, k, split, &ray);
+            candidates.extend([k, other]);
         }
-        out = Some(next);
     }
     out
+}
+
+/// Cuts instance `k` of `det` along `split`: `k` keeps plane `a`'s side, the other half is
+/// appended (and labelled so); returns its index.
+fn cut_in_two(
+    det: &mut Detections,
+    k: usize,
+    split: TwoPlanes,
+    ray: &impl Fn(u32, u32) -> DVec3,
+) -> usize {
+    let inst = &det.instances[k];
+    let (w, h) = inst.mask.size();
+    let (xs, ys) = inst.grid_box(det.scale);
+    let within = [xs.start, ys.start, xs.end, ys.end];
+    let mut a = Raster::filled(w, h, false);
+    let mut b = Raster::filled(w, h, false);
+    for y in ys {
+        for x in xs.clone() {
+            if *inst.mask.get(x, y) {
+                let half = if split.on_a(ray(x, y)) {
+                    &mut a
+                } else {
+                    &mut b
+                };
+                *half.get_mut(x, y) = true;
+            }
+        }
+    }
+    let other = det.instances.len();
+    for (l, m) in det.labels.as_mut_slice().iter_mut().zip(b.as_slice()) {
+        if *m {
+            *l = other as u32;
+        }
+    }
+    det.instances[k] = PlaneInstance::from_mask(a, within, det.scale);
+    det.instances
+        .push(PlaneInstance::from_mask(b, within, det.scale));
+    other
 }
 
 #[cfg(test)]
