@@ -154,13 +154,13 @@ pub struct FusionConfig {
     /// this many degrees may join a plane but never starts one: on 300-frame synthetic rooms
     /// (seeds 1, 5, 7), per-frame planes with a standard error of 5–10° are more than 10° off in
     /// 10–54 % of cases, beyond 10° in 56–95 %, under 5° in at most 3 %. By default 8: at first 7
-    /// (mean map precision on four rooms 0.804; 10 gave 0.685, 15 gave 0.560); later, with
-    /// tighter gates elsewhere, 8 let a seed-7 sofa front start its plane from two sightings of
-    /// 7.3° and 7.8° at frames 35–37, which the sightings of frames 210–233 then joined from 4 m
-    /// away (four 300-frame rooms, seeds 5 / 1 / 3 / 7: map recall 0.667 / 0.545 / 0.500 / 0.706
-    /// → 0.667 / 0.545 / 0.500 / 0.765, precision 1.0 / 1.0 / 1.0 / 0.909 → 1.0 / 1.0 / 1.0 /
-    /// 0.917), and 9 brought in seed-3 wall 2 (recall 0.583) but a false seed-1 wall 30° off the
-    /// walls (precision 0.800). 90 turns it off.
+    /// (mean map precision on four rooms 0.804; 10 gave 0.685, 15 gave 0.560); later, with the cap
+    /// on the gate widening and the floor-below contacts, 8 let a seed-7 sofa front start its
+    /// plane from two sightings of 7.3° and 7.8° at frames 34 and 36, which the sightings of
+    /// frames 209–232 then joined from cameras about 2 m away (four 300-frame rooms, seeds 5 / 1 /
+    /// 3 / 7: map recall 0.667 / 0.545 / 0.500 / 0.706 → 0.667 / 0.545 / 0.500 / 0.765, precision
+    /// 1.0 / 1.0 / 1.0 / 0.909 → 1.0 / 1.0 / 1.0 / 0.917), and 9 brought in seed-3 cabinet 23
+    /// (recall 0.583) but a false seed-1 wall 30° off the walls (precision 0.800). 90 turns it off.
     pub found_max_sigma_deg: f64,
     /// The angle gate of an association is widened by this many times the observation's normal
     /// standard error, so an uncertain sighting can still join the plane its points lie on …

@@ -1135,7 +1135,7 @@ fn reconstruct_with_up(
                 {
                     // A strip of floor beside the floor region (shaded apart from it) meets the
                     // floor along a line too: where its pixels fit the floor at least as well as
-                    // the upright plane of that line, it is floor. Seed-7 room, frames 159–202: a
+                    // the upright plane of that line, it is floor. Seed-7 room, frames 159–201: a
                     // floor strip along a wall had been fused into a false 0.73 m² upright plane
                     // (four 300-frame rooms: map precision 1.0 / 1.0 / 1.0 / 0.917 → 1.0 on all
                     // four; 100-frame subsets the same but for seed-3 AP@0.2 m 0.639 → 0.638).
