@@ -110,6 +110,13 @@ pub struct Detections {
     pub labels: Raster<u32>,
     /// Instances; `labels` value k refers to `instances[k]`.
     pub instances: Vec<PlaneInstance>,
+    /// Fine texture per detector-grid pixel, where the detector measures it: the colour standard
+    /// deviation (0–255 per channel, L2 over RGB) of the image pixels of the 3×3 grid pixels
+    /// around it (12×12 image pixels at scale 4). The grid's mean colours alias fine periodic
+    /// texture (wallpaper stripes beating with the grid), while this stays high over all of it and
+    /// low over a flat picture, window or door, so reconstruction can keep such a surface apart
+    /// from a coplanar wall of the same mean colour.
+    pub texture: Option<Raster<f32>>,
 }
 
 /// A plane-instance detector.
@@ -160,33 +167,120 @@ pub struct RegionDetector {
     pub config: RegionConfig,
 }
 
-/// Box-downsampled colour (f32, 0–255, interleaved) of a frame.
-fn colour_downsampled(frame: &PosedFrame, scale: u32) -> (Vec<f32>, u32, u32) {
+/// Grid pixels on each side of a grid pixel over which [`Detections::texture`] is measured.
+const TEXTURE_RADIUS: usize = 1;
+
+/// Box-downsampled colour (f32, 0–255, interleaved) of a frame, and the fine texture of each grid
+/// pixel ([`Detections::texture`]).
+fn colour_downsampled(frame: &PosedFrame, scale: u32) -> (Vec<f32>, Raster<f32>, u32, u32) {
     let (w, h) = frame.size();
-    let f = scale.max(1);
-    let (ww, wh) = ((w / f).max(1), (h / f).max(1));
-    let mut out = vec![0.0f32; ww as usize * wh as usize * 3];
+    let f = scale.max(1) as usize;
+    let (ww, wh) = ((w as usize / f).max(1), (h as usize / f).max(1));
+    let (w, h) = (w as usize, h as usize);
+    let raw = frame.rgb.as_raw();
+    let mut out = Vec::with_capacity(ww * wh * 3);
+    // Per grid pixel: the mean squared colour norm, for the texture.
+    let mut squares = Vec::with_capacity(ww * wh);
+    // Sums over each grid pixel of one grid row: colour, and squared colour norm. Integers: exact,
+    // and short dependency chains (a float sum of squares, one chain through every sample, cost
+    // 0.8 ms per 640×480 frame).
+    let mut row_sums = vec![[0u64; 4]; ww];
     let norm = 1.0 / (f * f) as f32;
     for y in 0..wh {
-        for x in 0..ww {
-            let mut acc = [0.0f32; 3];
-            for dy in 0..f {
-                for dx in 0..f {
-                    let p = frame
-                        .rgb
-                        .get_pixel((x * f + dx).min(w - 1), (y * f + dy).min(h - 1));
-                    for (a, v) in acc.iter_mut().zip(p.0) {
-                        *a += f32::from(v);
-                    }
+        row_sums.iter_mut().for_each(|a| *a = [0; 4]);
+        for dy in 0..f {
+            let py = (y * f + dy).min(h - 1);
+            let row = &raw[3 * w * py..3 * w * (py + 1)];
+            for (x, acc) in row_sums.iter_mut().enumerate() {
+                // Image columns of this grid pixel, the last repeated past the image's edge.
+                let (x0, x1) = (x * f, (x * f + f).min(w));
+                let (mut r, mut g, mut b, mut sq) = (0u32, 0u32, 0u32, 0u32);
+                for p in row[3 * x0..3 * x1].chunks_exact(3) {
+                    let [pr, pg, pb] = [p[0], p[1], p[2]].map(u32::from);
+                    r += pr;
+                    g += pg;
+                    b += pb;
+                    sq += pr * pr + pg * pg + pb * pb;
+                }
+                let missing = (x0 + f - x1) as u32;
+                if missing > 0 {
+                    let p = &row[3 * (w - 1)..3 * w];
+                    let [pr, pg, pb] = [p[0], p[1], p[2]].map(u32::from);
+                    r += missing * pr;
+                    g += missing * pg;
+                    b += missing * pb;
+                    sq += missing * (pr * pr + pg * pg + pb * pb);
+                }
+                for (a, v) in acc.iter_mut().zip([r, g, b, sq]) {
+                    *a += u64::from(v);
                 }
             }
-            let i = 3 * (y * ww + x) as usize;
-            for (o, a) in out[i..i + 3].iter_mut().zip(acc) {
-                *o = a * norm;
-            }
+        }
+        for a in &row_sums {
+            out.extend(a[..3].iter().map(|s| *s as f32 * norm));
+            squares.push(a[3] as f32 * norm);
         }
     }
-    (out, ww, wh)
+    let texture = window_spread(&out, &squares, ww, wh);
+    (out, texture, ww as u32, wh as u32)
+}
+
+/// The colour standard deviation over the [`TEXTURE_RADIUS`] window of every grid pixel (clipped
+/// at the border), from the grid pixels' mean colours (interleaved) and mean squared colour
+/// norms: separable box sums over planes of f32, which vectorise.
+fn window_spread(means: &[f32], squares: &[f32], ww: usize, wh: usize) -> Raster<f32> {
+    let r = TEXTURE_RADIUS;
+    let window = |plane: Vec<f32>| box_cols(&box_rows(&plane, ww, r), ww, r);
+    let channel = |c: usize| window(means.iter().skip(c).step_by(3).copied().collect());
+    let (red, green, blue) = (channel(0), channel(1), channel(2));
+    let squares = window(squares.to_vec());
+    // Grid pixels in the clipped window along one axis of length `len`.
+    let count = |i: usize, len: usize| ((i + r + 1).min(len) - i.saturating_sub(r)) as f32;
+    let mut spread = Vec::with_capacity(ww * wh);
+    for y in 0..wh {
+        let cy = count(y, wh);
+        for x in 0..ww {
+            let i = y * ww + x;
+            let inv_n = 1.0 / (count(x, ww) * cy);
+            let (mr, mg, mb) = (red[i] * inv_n, green[i] * inv_n, blue[i] * inv_n);
+            let var = squares[i] * inv_n - (mr * mr + mg * mg + mb * mb);
+            spread.push(var.max(0.0).sqrt());
+        }
+    }
+    Raster::from_vec(ww as u32, wh as u32, spread)
+        .unwrap_or_else(|_| Raster::filled(ww as u32, wh as u32, 0.0))
+}
+
+/// Sums of a row-major plane of `ww`-sample rows over ±`r` samples along each row (clipped at
+/// the border).
+fn box_rows(src: &[f32], ww: usize, r: usize) -> Vec<f32> {
+    let mut dst = src.to_vec();
+    for (d_row, s_row) in dst.chunks_mut(ww).zip(src.chunks(ww)) {
+        for d in 1..=r.min(ww.saturating_sub(1)) {
+            add_into(&mut d_row[..ww - d], &s_row[d..]);
+            add_into(&mut d_row[d..], &s_row[..ww - d]);
+        }
+    }
+    dst
+}
+
+/// Sums of a row-major plane of `ww`-sample rows over ±`r` rows (clipped at the border).
+fn box_cols(src: &[f32], ww: usize, r: usize) -> Vec<f32> {
+    let mut dst = src.to_vec();
+    let wh = src.len() / ww.max(1);
+    for d in 1..=r.min(wh.saturating_sub(1)) {
+        for y in 0..wh - d {
+            let (lo, hi) = (y * ww, (y + d) * ww);
+            add_into(&mut dst[lo..lo + ww], &src[hi..hi + ww]);
+            add_into(&mut dst[hi..hi + ww], &src[lo..lo + ww]);
+        }
+    }
+    dst
+}
+
+/// `dst[i] += src[i]`.
+fn add_into(dst: &mut [f32], src: &[f32]) {
+    dst.iter_mut().zip(src).for_each(|(d, s)| *d += s);
 }
 
 impl Detector for RegionDetector {
@@ -196,7 +290,7 @@ impl Detector for RegionDetector {
 
     fn detect(&self, frame: &PosedFrame) -> Detections {
         let c = self.config;
-        let (rgb, w, h) = colour_downsampled(frame, c.scale);
+        let (rgb, texture, w, h) = colour_downsampled(frame, c.scale);
         let (labels, n) = segment::segment(&rgb, w, h, c.k, c.min_size);
         let mut masks: Vec<Raster<bool>> = vec![Raster::filled(w, h, false); n];
         let mut boxes = vec![[u32::MAX, u32::MAX, 0u32, 0u32]; n];
@@ -216,6 +310,7 @@ impl Detector for RegionDetector {
             scale: c.scale,
             labels,
             instances,
+            texture: Some(texture),
         }
     }
 }
@@ -254,5 +349,28 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// Stripes one pixel wide alternating black and grey 100 on the left half, flat grey on the
+    /// right: over a 12×12 window of stripes each channel has mean 50 and standard deviation 50,
+    /// so the texture is √3 · 50 ≈ 86.6; on the flat half it is 0, and a window over both lies
+    /// between.
+    #[test]
+    fn texture_is_the_colour_spread_over_the_window_around_each_grid_pixel() {
+        let k = crate::geometry::Intrinsics::new(40.0, 40.0, 23.5, 23.5, 48, 48).unwrap();
+        let rgb = image::RgbImage::from_fn(48, 48, |x, _| match x {
+            0..24 if x % 2 == 0 => image::Rgb([0, 0, 0]),
+            0..24 => image::Rgb([100, 100, 100]),
+            _ => image::Rgb([50, 50, 50]),
+        });
+        let frame = PosedFrame::new(0, 0, rgb, None, k, crate::geometry::Pose::IDENTITY).unwrap();
+        let det = RegionDetector::default().detect(&frame);
+        let texture = det.texture.expect("the region detector measures texture");
+        assert_eq!(texture.size(), (12, 12));
+        let striped = *texture.get(2, 5);
+        assert!((striped - 50.0 * 3f32.sqrt()).abs() < 1e-3, "{striped}");
+        assert_eq!(*texture.get(9, 5), 0.0);
+        let across = *texture.get(6, 5);
+        assert!(across > 0.0 && across < striped, "{across}");
     }
 }

@@ -42,25 +42,33 @@ impl Forest {
 
 /// Sorts edges by weight, stably (edges of equal weight keep their order), as
 /// `sort_by(total_cmp)` would for these weights: colour distances are non-negative and finite, so
-/// their bit patterns order as they do. An LSD radix sort over the bits (four passes of 8) of the
-/// ~77 000 edges of a 160×120 grid took detection from 4.09 to 3.26 ms (criterion, 2-core VM),
-/// where the comparison sort had been 43 % of it.
+/// their bit patterns order as they do. An LSD radix sort over the bits of the ~77 000 edges of a
+/// 160×120 grid took detection from 4.09 to 3.26 ms (criterion, 2-core VM), where the comparison
+/// sort had been 43 % of it; three passes of 11 bits, their histograms counted in one sweep,
+/// instead of four of 8 saved another ~0.3 ms.
 fn sort_by_weight(edges: &mut Vec<(f32, u32, u32)>) {
-    let mut scratch = vec![(0.0f32, 0u32, 0u32); edges.len()];
-    for shift in [0u32, 8, 16, 24] {
-        let digit = |e: &(f32, u32, u32)| ((e.0.to_bits() >> shift) & 0xff) as usize;
-        let mut start = [0usize; 257];
-        for e in edges.iter() {
-            start[digit(e) + 1] += 1;
+    const BITS: u32 = 11;
+    const BUCKETS: usize = 1 << BITS;
+    let digit = |e: &(f32, u32, u32), pass: u32| {
+        ((e.0.to_bits() >> (pass * BITS)) as usize) & (BUCKETS - 1)
+    };
+    let mut counts = vec![[0usize; BUCKETS]; 3];
+    for e in edges.iter() {
+        for (pass, c) in counts.iter_mut().enumerate() {
+            c[digit(e, pass as u32)] += 1;
         }
-        if start.contains(&edges.len()) {
+    }
+    let mut scratch = vec![(0.0f32, 0u32, 0u32); edges.len()];
+    for (pass, count) in counts.iter().enumerate() {
+        if count.contains(&edges.len()) {
             continue; // every edge has this digit: the pass would not move any
         }
-        for d in 1..257 {
-            start[d] += start[d - 1];
+        let mut start = [0usize; BUCKETS];
+        for d in 1..BUCKETS {
+            start[d] = start[d - 1] + count[d - 1];
         }
         for e in edges.iter() {
-            let d = digit(e);
+            let d = digit(e, pass as u32);
             scratch[start[d]] = *e;
             start[d] += 1;
         }

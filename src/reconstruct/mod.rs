@@ -70,6 +70,20 @@ pub struct ReconstructConfig {
     /// 0.555 (seed 1 gains 0.035 at 50, seed 3 loses 0.012); full sequences at 50 against 60: AP
     /// 0.642 against 0.635, stitched AbsRel 0.0477 against 0.0481, map precision / recall equal.
     pub merge_colour: f32,
+    /// Two regions whose union is upright do not merge where the mean fine texture
+    /// ([`Detections::texture`]) of one exceeds this many times the other's (and
+    /// [`FLAT_TEXTURE`]): a flat picture, window or door on a striped or grained wall of the same
+    /// mean colour, which lies on the wall's plane, was merged into it (seed-1 picture 7, 35 000
+    /// pixels per image, found in none of its 24 images of a 100-frame subset). By default 1.6;
+    /// 0 turns it off. On 100-frame subsets of four 300-frame rooms (seeds 5 / 1 / 3 / 7), plane
+    /// AP 0.760 / 0.635 / 0.738 / 0.611 without it, 0.786 / 0.719 / 0.747 / 0.611 at 1.6 (seed-5
+    /// window 7 found in 30 → 85 % of its images, seed-1 picture 7 in 0 → 88 %), 0.786 / 0.701 /
+    /// 0.746 / 0.611 at 1.8, 0.786 / 0.670 / 0.745 / 0.611 at 2.0. For level unions too (texture
+    /// over 8×8 pixels, 1.8), the seed-3 floor split where its far part's texture, finer than the
+    /// pixels, averaged away (found in 82 → 59 % of its images). Over 4×4 and 8×8 pixels instead
+    /// of 12×12, the pieces of one striped wall measured 1.8–7.7 and 6.3–10.9 (the stripes beat
+    /// with the grid); over 20×20, AP 0.777 / 0.712 / 0.746 / 0.613 at 1.8.
+    pub merge_texture_ratio: f32,
     /// Smallest kept plane, fraction of the detector grid. By default 0.004.
     pub min_area: f32,
     /// Mask NMS: drop a mask whose overlap with a higher-scored kept mask, normalised by the kept
@@ -227,6 +241,10 @@ const THIN_MERGE_DEPTH_FRACTION: f32 = 0.5;
 /// plane at floor height (precision 0.75 → 0.60), presumably a thin floor strip along a wall's
 /// foot, which lies on the wall's plane at their contact line (not traced).
 const THIN_MERGE_MAX_TILT: f64 = 20.0;
+/// Mean fine texture (colour standard deviation, 0–255) at or below which both regions of a pair
+/// count as flat, so `merge_texture_ratio` does not apply: the ratio of two noise levels says
+/// nothing (1.6 and a floor of 2, 4 or 8 gave subset plane AP within 0.002 of each other).
+const FLAT_TEXTURE: f64 = 4.0;
 /// A region is taken for a ceiling only where this fraction of its pixels look above the horizon.
 const CEILING_MIN_UPWARD: f64 = 0.9;
 
@@ -238,6 +256,7 @@ impl Default for ReconstructConfig {
             merge_angle_deg: 45.0,
             merge_depth: 0.05,
             merge_colour: 50.0,
+            merge_texture_ratio: 1.6,
             min_area: 0.004,
             mask_nms: 0.3,
             gravity_snap_deg: 20.0,
@@ -395,7 +414,9 @@ struct Candidate {
     /// The σ-weighted least-squares plane through the inverse depths of the pixels with σ > 0.5.
     fit: PlaneFit,
     colour: DVec3,
-    /// Its pixels on the detector grid (`colour` sums their colours).
+    /// Sum of its pixels' fine texture ([`Detections::texture`]; 0 where the detector gives none).
+    texture: f64,
+    /// Its pixels on the detector grid (`colour` and `texture` sum over them).
     pixels: f64,
     members: Vec<usize>,
     /// Where its pixels meet the stream's floor (camera frame), for the merge gate of
@@ -410,6 +431,7 @@ impl Candidate {
             s: 0.0,
             fit: PlaneFit::EMPTY,
             colour: DVec3::ZERO,
+            texture: 0.0,
             pixels: 0.0,
             members: Vec::new(),
             floor_contacts: Vec::new(),
@@ -449,6 +471,7 @@ impl Candidate {
         self.s += other.s;
         self.fit = self.fit.merged(other.fit);
         self.colour += other.colour;
+        self.texture += other.texture;
         self.pixels += other.pixels;
         self.members.extend(other.members);
         self.floor_contacts.extend(other.floor_contacts);
@@ -612,6 +635,10 @@ fn reconstruct_with_up(
                     (y * det.scale).min(frame.rgb.height() - 1),
                 );
                 c.colour += DVec3::new(f64::from(p.0[0]), f64::from(p.0[1]), f64::from(p.0[2]));
+                c.texture += det
+                    .texture
+                    .as_ref()
+                    .map_or(0.0, |t| f64::from(*t.get(x, y)));
                 if sigma > 0.5 {
                     let sigma = if reliable_at(x, y) {
                         sigma
@@ -715,6 +742,15 @@ fn reconstruct_with_up(
             _ => false,
         }
     };
+    // Whether one region is textured and the other flat (see `merge_texture_ratio`).
+    let textures_differ = |ca: &Candidate, cb: &Candidate| -> bool {
+        let (ta, tb) = (
+            ca.texture / ca.pixels.max(1.0),
+            cb.texture / cb.pixels.max(1.0),
+        );
+        let ratio = f64::from(config.merge_texture_ratio);
+        ratio > 0.0 && ta.max(tb) > FLAT_TEXTURE && ta.max(tb) > ratio * ta.min(tb)
+    };
     let mut parent: Vec<usize> = (0..cands.len()).collect();
     let cos_gate = f64::from(config.merge_angle_deg).to_radians().cos();
     for _pass in 0..MAX_MERGE_PASSES {
@@ -779,7 +815,7 @@ fn reconstruct_with_up(
                 // Each side must lie on the union's plane: a median over the union alone lets a
                 // large floor swallow the small desk top parallel to it.
                 let q = union.q();
-                if upright(&union) && contacts_apart(ca, cb, q) {
+                if upright(&union) && (contacts_apart(ca, cb, q) || textures_differ(ca, cb)) {
                     return None;
                 }
                 let r = residual_of(q, &ca.members, false).max(residual_of(q, &cb.members, false));
@@ -1955,6 +1991,7 @@ mod tests {
     /// Detections of one region covering the whole `gw × gh` grid (of 1/4 of the image).
     fn whole_grid_region(gw: u32, gh: u32) -> Detections {
         Detections {
+            texture: None,
             frame_id: 0,
             scale: 4,
             labels: Raster::filled(gw, gh, 0),
@@ -2072,6 +2109,7 @@ mod tests {
             })
             .collect();
         Detections {
+            texture: None,
             frame_id: 0,
             scale: 4,
             labels: Raster::from_fn(gw, gh, |x, _| region(x)),
@@ -2120,6 +2158,57 @@ mod tests {
         let q = -rec.planes[0].plane.p;
         let angle = q.angle_between(truth).to_degrees(); // measured 0.13°
         assert!(angle < 1.0, "merged normal off by {angle}°");
+    }
+
+    /// A flat picture on a textured wall (fine texture 2 against 12, as the detector measures
+    /// it), of the wall's mean colour and on the wall's plane: it stays a plane of its own, and
+    /// without the texture gate it merges into the wall.
+    #[test]
+    fn a_flat_picture_on_a_textured_wall_is_not_merged_into_it() {
+        let (gw, gh) = COLUMN_GRID;
+        let k = Intrinsics::new(60.0, 60.0, 63.5, 23.5, 128, 48).unwrap();
+        let grey = image::RgbImage::from_pixel(128, 48, image::Rgb([130, 130, 130]));
+        let frame = PosedFrame::new(0, 0, grey, None, k, Pose::IDENTITY).unwrap();
+        let on_picture = |x: u32, y: u32| (12..20).contains(&x) && (3..9).contains(&y);
+        let region = |x: u32, y: u32| u32::from(on_picture(x, y));
+        let instance = |label: u32| {
+            let mask = Raster::from_fn(gw, gh, |x, y| region(x, y) == label);
+            PlaneInstance::from_mask(mask, [0, 0, gw, gh], 4)
+        };
+        let det = Detections {
+            frame_id: 0,
+            scale: 4,
+            labels: Raster::from_fn(gw, gh, region),
+            instances: vec![instance(0), instance(1)],
+            texture: Some(Raster::from_fn(gw, gh, |x, y| {
+                if on_picture(x, y) { 2.0 } else { 12.0 }
+            })),
+        };
+        // A fronto-parallel wall at 2 m.
+        let mvs = column_mvs(&frame, |_| DVec3::new(0.0, 0.0, 0.5));
+        let rec = reconstruct(&frame, &det, &mvs, &ReconstructConfig::default());
+        assert_eq!(
+            rec.planes.len(),
+            2,
+            "wall and picture, not {}",
+            rec.planes.len()
+        );
+        let picture = Raster::from_fn(gw, gh, on_picture);
+        assert!(
+            rec.planes.iter().any(|p| p.mask == picture),
+            "the picture keeps its mask"
+        );
+        let ungated = ReconstructConfig {
+            merge_texture_ratio: 0.0,
+            ..ReconstructConfig::default()
+        };
+        let rec = reconstruct(&frame, &det, &mvs, &ungated);
+        assert_eq!(
+            rec.planes.len(),
+            1,
+            "without the gate, {} planes",
+            rec.planes.len()
+        );
     }
 
     /// A wall whose two halves the detector parted by a stripe one grid pixel wide with no
@@ -2250,6 +2339,7 @@ mod tests {
         // Camera y points down.
         let q_of = |h: f64| Vec3::new(0.0, 1.0 / (1.5 - h as f32), 0.0);
         let det = Detections {
+            texture: None,
             frame_id: id,
             scale: 4,
             labels: Raster::from_fn(gw, gh, |_, y| region_of(y).unwrap_or(regions.len()) as u32),
@@ -2421,6 +2511,7 @@ mod tests {
                 .unwrap_or(bands.len())
         };
         Detections {
+            texture: None,
             frame_id: 3,
             scale: 4,
             labels: Raster::from_fn(gw, gh, |_, y| band_of(y) as u32),
@@ -2497,6 +2588,7 @@ mod tests {
             _ => 2,
         };
         let det = Detections {
+            texture: None,
             frame_id: 3,
             scale: 4,
             labels: Raster::from_fn(gw, gh, region),
@@ -2729,6 +2821,7 @@ mod tests {
             instance_of(mask, [0, 0, 256, 192])
         };
         let det = Detections {
+            texture: None,
             frame_id: 3,
             scale: 4,
             labels: Raster::from_fn(gw, gh, region),
@@ -2820,6 +2913,7 @@ mod tests {
         };
         let stripes = gw / 2;
         let det = Detections {
+            texture: None,
             frame_id: 3,
             scale: 4,
             labels: Raster::from_fn(gw, gh, |x, _| stripe_of(x)),
@@ -2902,6 +2996,7 @@ mod tests {
         let floor = Raster::from_fn(gw, gh, on_floor);
         let walls = Raster::from_fn(gw, gh, |x, y| !on_floor(x, y));
         let det = Detections {
+            texture: None,
             frame_id: 3,
             scale: 4,
             labels: Raster::from_fn(gw, gh, |x, y| u32::from(on_floor(x, y))),
@@ -2997,6 +3092,7 @@ mod tests {
         let floor = Raster::from_fn(gw, gh, |x, y| y >= 24 && !patch(x, y));
         let wall = Raster::from_fn(gw, gh, |_, y| y < 24);
         let det = Detections {
+            texture: None,
             frame_id: 3,
             scale: 4,
             labels: Raster::from_fn(
@@ -3052,6 +3148,7 @@ mod tests {
             instance_of(Raster::from_fn(gw, gh, |_, y| rows.contains(&y)), bbox)
         };
         let det = Detections {
+            texture: None,
             frame_id: 3,
             scale: 4,
             labels: Raster::from_fn(gw, gh, |_, y| region(y)),
@@ -3260,6 +3357,7 @@ mod tests {
         let turned = (DVec3::new(turn.sin(), 0.0, turn.cos()) / (3.0 * turn.cos())).as_vec3();
         let floor = Vec3::new(0.0, 1.0 / 1.5, 0.0);
         let det = Detections {
+            texture: None,
             frame_id: 3,
             scale: 4,
             labels: Raster::from_fn(gw, gh, |x, y| {

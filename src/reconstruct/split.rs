@@ -473,6 +473,7 @@ mod tests {
         };
         let (w, h) = (60u32, 40u32);
         let det = Detections {
+            texture: None,
             frame_id: 0,
             scale: 1,
             labels: Raster::filled(w, h, 0),
