@@ -753,6 +753,9 @@ fn reconstruct_with_up(
     };
     let mut parent: Vec<usize> = (0..cands.len()).collect();
     let cos_gate = f64::from(config.merge_angle_deg).to_radians().cos();
+    // Pairs that would have merged but for their textures: a blank wall kept apart from the
+    // textured window on it may take their union's plane (see the planarity test).
+    let mut texture_partners: Vec<(usize, usize)> = Vec::new();
     for _pass in 0..MAX_MERGE_PASSES {
         let mut roots: Vec<(usize, usize)> = pairs
             .iter()
@@ -815,15 +818,22 @@ fn reconstruct_with_up(
                 // Each side must lie on the union's plane: a median over the union alone lets a
                 // large floor swallow the small desk top parallel to it.
                 let q = union.q();
-                if upright(&union) && (contacts_apart(ca, cb, q) || textures_differ(ca, cb)) {
+                if upright(&union) && contacts_apart(ca, cb, q) {
                     return None;
                 }
+                let texture_apart = upright(&union) && textures_differ(ca, cb);
                 let r = residual_of(q, &ca.members, false).max(residual_of(q, &cb.members, false));
                 let gate = if tilted {
                     config.merge_depth * THIN_MERGE_DEPTH_FRACTION
                 } else {
                     config.merge_depth
                 };
+                if texture_apart {
+                    if r < gate {
+                        texture_partners.push((a, b));
+                    }
+                    return None;
+                }
                 (r < gate).then_some((r, a, b))
             })
             .collect();
@@ -857,14 +867,22 @@ fn reconstruct_with_up(
         }
         _ => None,
     };
-    let mut kept: Vec<Kept> = Vec::new();
-    for (i, c) in cands.iter().enumerate() {
-        if union_find_root(&mut parent, i) != i || c.members.is_empty() || c.s <= 0.0 {
-            continue;
+    let mut partners: Vec<Vec<usize>> = vec![Vec::new(); cands.len()];
+    for (a, b) in texture_partners {
+        let (ra, rb) = (
+            union_find_root(&mut parent, a),
+            union_find_root(&mut parent, b),
+        );
+        if ra != rb {
+            partners[ra].push(rb);
+            partners[rb].push(ra);
         }
-        // The plane the pixels fit (gravity-snapped where they agree). Planarity is judged on it:
-        // a wall held to the wall directions below fits its own tilted MVS depth worse, and was
-        // rejected as non-planar (100-frame seed-3 subset: plane AP 0.638 → 0.615).
+    }
+    // The plane the pixels of `c` fit (gravity-snapped where they agree), and the same held to
+    // the wall directions where it is upright and near them. Planarity is judged on the first:
+    // a wall held to the wall directions fits its own tilted MVS depth worse, and was rejected
+    // as non-planar (100-frame seed-3 subset: plane AP 0.638 → 0.615).
+    let plane_of = |c: &Candidate| -> (DVec3, Option<DVec3>) {
         let fitted = match up_cam {
             Some(up) if config.gravity_snap_deg > 0.0 => {
                 let snapped = c.q_snapped(up, f64::from(config.gravity_snap_deg).to_radians());
@@ -893,6 +911,44 @@ fn reconstruct_with_up(
                 .and_then(|m| c.fit.along(m)),
             _ => None,
         };
+        (fitted, held)
+    };
+    let mut kept: Vec<Kept> = Vec::new();
+    for (i, c) in cands.iter().enumerate() {
+        if union_find_root(&mut parent, i) != i || c.members.is_empty() || c.s <= 0.0 {
+            continue;
+        }
+        let (mut fitted, mut held) = plane_of(c);
+        // The median residual of the union's plane over all of this region's pixels, where it
+        // takes that plane.
+        let mut union_residual: Option<f32> = None;
+        // A region kept apart from a neighbour only by texture (their union passed the merge's
+        // depth test) that does not fit its own plane takes their union's: a blank wall whose
+        // matched pixels lie along its edges, where other surfaces meet it, had been planar
+        // through the window on it, whose matched pixels fit.
+        if !partners[i].is_empty() && residual_of(fitted, &c.members, true) > config.planarity_gate
+        {
+            let best = partners[i]
+                .iter()
+                .map(|&p| {
+                    let other = &cands[p];
+                    let union = Candidate {
+                        sq: c.sq + other.sq,
+                        s: c.s + other.s,
+                        fit: c.fit.merged(other.fit),
+                        members: [c.members.as_slice(), other.members.as_slice()].concat(),
+                        ..Candidate::empty()
+                    };
+                    let (f, h) = plane_of(&union);
+                    (residual_of(f, &c.members, false), f, h)
+                })
+                .min_by(|a, b| a.0.total_cmp(&b.0));
+            if let Some((r, f, h)) = best.filter(|b| b.0 < config.merge_depth) {
+                union_residual = Some(r);
+                fitted = f;
+                held = h;
+            }
+        }
         let q = held.unwrap_or(fitted);
         let mut mask = Raster::filled(gw, gh, false);
         let mut residuals = Residuals::default();
@@ -921,7 +977,8 @@ fn reconstruct_with_up(
         if (area as f32) < config.min_area * n_grid as f32 || residuals.all.len() < area / 2 {
             continue;
         }
-        let Some(residual) = residuals.median(config.min_reliable_fraction) else {
+        let Some(residual) = union_residual.or(residuals.median(config.min_reliable_fraction))
+        else {
             continue;
         };
         kept.push(Kept {
@@ -2209,6 +2266,66 @@ mod tests {
             "without the gate, {} planes",
             rec.planes.len()
         );
+    }
+
+    /// A blank wall with a textured window on it, both on one fronto-parallel plane at 2 m: the
+    /// wall's matched pixels lie along its left and right edges, at depths alternately 10 % near
+    /// and far (other surfaces meeting it), so it fits no plane of its own there; its unmatched
+    /// interior lies on the plane. Kept apart from the window by texture, it takes their union's
+    /// plane instead of being rejected as non-planar.
+    #[test]
+    fn a_blank_wall_kept_apart_from_its_window_by_texture_takes_their_plane() {
+        let (gw, gh) = COLUMN_GRID;
+        let k = Intrinsics::new(60.0, 60.0, 63.5, 23.5, 128, 48).unwrap();
+        let grey = image::RgbImage::from_pixel(128, 48, image::Rgb([200, 200, 200]));
+        let frame = PosedFrame::new(0, 0, grey, None, k, Pose::IDENTITY).unwrap();
+        let on_window = |x: u32, y: u32| (12..20).contains(&x) && (3..9).contains(&y);
+        let wall_edge = |x: u32| x < 2 || x >= gw - 2;
+        let region = |x: u32, y: u32| u32::from(on_window(x, y));
+        let instance = |label: u32| {
+            let mask = Raster::from_fn(gw, gh, |x, y| region(x, y) == label);
+            PlaneInstance::from_mask(mask, [0, 0, gw, gh], 4)
+        };
+        let det = Detections {
+            frame_id: 0,
+            scale: 4,
+            labels: Raster::from_fn(gw, gh, region),
+            instances: vec![instance(0), instance(1)],
+            texture: Some(Raster::from_fn(gw, gh, |x, y| {
+                if on_window(x, y) { 12.0 } else { 2.0 }
+            })),
+        };
+        let wall = DVec3::new(0.0, 0.0, 0.5);
+        let mut mvs = column_mvs(&frame, |_| wall);
+        mvs.planes_work = Raster::from_fn(gw, gh, |x, y| {
+            let s = if !wall_edge(x) {
+                1.0
+            } else if y % 2 == 0 {
+                1.1
+            } else {
+                0.9
+            };
+            (-wall * s).as_vec3().to_array()
+        });
+        mvs.matchability_work = Raster::from_fn(gw, gh, |x, y| {
+            if on_window(x, y) || wall_edge(x) {
+                1.0
+            } else {
+                0.0
+            }
+        });
+        let rec = reconstruct(&frame, &det, &mvs, &ReconstructConfig::default());
+        assert_eq!(
+            rec.planes.len(),
+            2,
+            "wall and window, not {}",
+            rec.planes.len()
+        );
+        for p in &rec.planes {
+            let q = -p.plane.p;
+            assert!(q.angle_between(wall).to_degrees() < 1.0, "{q}");
+            assert!((q.length() - 0.5).abs() < 0.01, "{q}");
+        }
     }
 
     /// A wall whose two halves the detector parted by a stripe one grid pixel wide with no
