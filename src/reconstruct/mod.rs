@@ -753,7 +753,7 @@ fn reconstruct_with_up(
     };
     let mut parent: Vec<usize> = (0..cands.len()).collect();
     let cos_gate = f64::from(config.merge_angle_deg).to_radians().cos();
-    // Pairs that would have merged but for their textures: a blank wall kept apart from the
+    // Pairs refused by texture alone before the depth test: a blank wall kept apart from the
     // textured window on it may take their union's plane (see the planarity test).
     let mut texture_partners: Vec<(usize, usize)> = Vec::new();
     for _pass in 0..MAX_MERGE_PASSES {
@@ -821,19 +821,16 @@ fn reconstruct_with_up(
                 if upright(&union) && contacts_apart(ca, cb, q) {
                     return None;
                 }
-                let texture_apart = upright(&union) && textures_differ(ca, cb);
+                if upright(&union) && textures_differ(ca, cb) {
+                    texture_partners.push((a, b));
+                    return None;
+                }
                 let r = residual_of(q, &ca.members, false).max(residual_of(q, &cb.members, false));
                 let gate = if tilted {
                     config.merge_depth * THIN_MERGE_DEPTH_FRACTION
                 } else {
                     config.merge_depth
                 };
-                if texture_apart {
-                    if r < gate {
-                        texture_partners.push((a, b));
-                    }
-                    return None;
-                }
                 (r < gate).then_some((r, a, b))
             })
             .collect();
@@ -877,6 +874,11 @@ fn reconstruct_with_up(
             partners[ra].push(rb);
             partners[rb].push(ra);
         }
+    }
+    // A pair refused in several passes is recorded once per pass.
+    for p in &mut partners {
+        p.sort_unstable();
+        p.dedup();
     }
     // The plane the pixels of `c` fit (gravity-snapped where they agree), and the same held to
     // the wall directions where it is upright and near them. Planarity is judged on the first:
@@ -922,7 +924,7 @@ fn reconstruct_with_up(
         // The median residual of the union's plane over all of this region's pixels, where it
         // takes that plane.
         let mut union_residual: Option<f32> = None;
-        // A region kept apart from a neighbour only by texture (their union passed the merge's
+        // A region kept apart from a neighbour only by texture (their union passes the merge's
         // depth test) that does not fit its own plane takes their union's: a blank wall whose
         // matched pixels lie along its edges, where other surfaces meet it, had been planar
         // through the window on it, whose matched pixels fit.
@@ -939,11 +941,18 @@ fn reconstruct_with_up(
                         members: [c.members.as_slice(), other.members.as_slice()].concat(),
                         ..Candidate::empty()
                     };
+                    let q = union.q();
+                    let depth_test = residual_of(q, &c.members, false).max(residual_of(
+                        q,
+                        &other.members,
+                        false,
+                    ));
                     let (f, h) = plane_of(&union);
-                    (residual_of(f, &c.members, false), f, h)
+                    (depth_test, residual_of(f, &c.members, false), f, h)
                 })
-                .min_by(|a, b| a.0.total_cmp(&b.0));
-            if let Some((r, f, h)) = best.filter(|b| b.0 < config.merge_depth) {
+                .filter(|b| b.0 < config.merge_depth)
+                .min_by(|a, b| a.1.total_cmp(&b.1));
+            if let Some((_, r, f, h)) = best {
                 union_residual = Some(r);
                 fitted = f;
                 held = h;
