@@ -181,9 +181,9 @@ fn colour_downsampled(frame: &PosedFrame, scale: u32) -> (Vec<f32>, Raster<f32>,
     let mut out = Vec::with_capacity(ww * wh * 3);
     // Per grid pixel: the mean squared colour norm, for the texture.
     let mut squares = Vec::with_capacity(ww * wh);
-    // Sums over each grid pixel of one grid row: colour, and squared colour norm. Integers: exact,
-    // and short dependency chains (a float sum of squares, one chain through every sample, cost
-    // 0.8 ms per 640×480 frame).
+    // Sums over each grid pixel of one grid row, in integers (exact): colour, and squared colour
+    // norm. Read row by row from the raw buffer; with a float sum of squares added to the former
+    // per-pixel `get_pixel` loop, detection took 0.8 ms more per 640×480 frame (criterion).
     let mut row_sums = vec![[0u64; 4]; ww];
     let norm = 1.0 / (f * f) as f32;
     for y in 0..wh {
