@@ -114,8 +114,9 @@ pub struct Detections {
     /// deviation (0–255 per channel, L2 over RGB) of the image pixels of the 3×3 grid pixels
     /// around it (12×12 image pixels at scale 4). The grid's mean colours alias fine periodic
     /// texture (wallpaper stripes beating with the grid), while this stays high over all of it and
-    /// low over a flat picture, window or door, so reconstruction can keep such a surface apart
-    /// from a coplanar wall of the same mean colour.
+    /// low over a flat picture, window or door (seed-1 frames 80 and 110, region means: pieces of
+    /// the striped wall 6.9–14.6, the picture on it 5.5–5.6), so reconstruction can keep such a
+    /// surface apart from a coplanar wall of the same mean colour.
     pub texture: Option<Raster<f32>>,
 }
 

@@ -466,6 +466,17 @@ impl Candidate {
         self.fit.along(target).unwrap_or(q)
     }
 
+    /// The pooled plane data of this region and `other` together (no pixels or members): what
+    /// their union's plane would be.
+    fn pooled_with(&self, other: &Candidate) -> Candidate {
+        Candidate {
+            sq: self.sq + other.sq,
+            s: self.s + other.s,
+            fit: self.fit.merged(other.fit),
+            ..Candidate::empty()
+        }
+    }
+
     fn absorb(&mut self, other: Candidate) {
         self.sq += other.sq;
         self.s += other.s;
@@ -703,6 +714,12 @@ fn reconstruct_with_up(
         r.median(config.min_reliable_fraction)
             .unwrap_or(f32::INFINITY)
     };
+    // The merge's depth test: the larger of two regions' median residuals (over all their pixels)
+    // to the plane `q` of their union. Each side must lie on it: a median over the union alone
+    // lets a large floor swallow the small desk top parallel to it.
+    let sides_off_plane = |q: DVec3, ca: &Candidate, cb: &Candidate| -> f32 {
+        residual_of(q, &ca.members, false).max(residual_of(q, &cb.members, false))
+    };
     // The camera's height above the floor the stream has seen before this frame.
     let stream_height = world_up.and_then(|up| Some(pose.translation.dot(up) - floor.floor(up)?));
     // Where each region meets the stream's floor: regions on it (their pixels fit its plane) are
@@ -790,12 +807,7 @@ fn reconstruct_with_up(
                 };
                 let colour =
                     (ca.colour / ca.pixels.max(1.0) - cb.colour / cb.pixels.max(1.0)).length();
-                let union = Candidate {
-                    sq: ca.sq + cb.sq,
-                    s: ca.s + cb.s,
-                    fit: ca.fit.merged(cb.fit),
-                    ..Candidate::empty()
-                };
+                let union = ca.pooled_with(cb);
                 // The pooled normal of a thin region (a stripe of a striped wall) says little across
                 // it: such a pair may merge whatever the angle where their colours are closer and
                 // both lie closer on the union's plane.
@@ -815,8 +827,6 @@ fn reconstruct_with_up(
                 {
                     return None;
                 }
-                // Each side must lie on the union's plane: a median over the union alone lets a
-                // large floor swallow the small desk top parallel to it.
                 let q = union.q();
                 if upright(&union) && contacts_apart(ca, cb, q) {
                     return None;
@@ -825,7 +835,7 @@ fn reconstruct_with_up(
                     texture_partners.push((a, b));
                     return None;
                 }
-                let r = residual_of(q, &ca.members, false).max(residual_of(q, &cb.members, false));
+                let r = sides_off_plane(q, ca, cb);
                 let gate = if tilted {
                     config.merge_depth * THIN_MERGE_DEPTH_FRACTION
                 } else {
@@ -935,18 +945,10 @@ fn reconstruct_with_up(
                 .map(|&p| {
                     let other = &cands[p];
                     let union = Candidate {
-                        sq: c.sq + other.sq,
-                        s: c.s + other.s,
-                        fit: c.fit.merged(other.fit),
                         members: [c.members.as_slice(), other.members.as_slice()].concat(),
-                        ..Candidate::empty()
+                        ..c.pooled_with(other)
                     };
-                    let q = union.q();
-                    let depth_test = residual_of(q, &c.members, false).max(residual_of(
-                        q,
-                        &other.members,
-                        false,
-                    ));
+                    let depth_test = sides_off_plane(union.q(), c, other);
                     let (f, h) = plane_of(&union);
                     (depth_test, residual_of(f, &c.members, false), f, h)
                 })
@@ -986,7 +988,8 @@ fn reconstruct_with_up(
         if (area as f32) < config.min_area * n_grid as f32 || residuals.all.len() < area / 2 {
             continue;
         }
-        let Some(residual) = union_residual.or(residuals.median(config.min_reliable_fraction))
+        let Some(residual) =
+            union_residual.or_else(|| residuals.median(config.min_reliable_fraction))
         else {
             continue;
         };
@@ -2226,17 +2229,24 @@ mod tests {
         assert!(angle < 1.0, "merged normal off by {angle}°");
     }
 
-    /// A flat picture on a textured wall (fine texture 2 against 12, as the detector measures
-    /// it), of the wall's mean colour and on the wall's plane: it stays a plane of its own, and
-    /// without the texture gate it merges into the wall.
-    #[test]
-    fn a_flat_picture_on_a_textured_wall_is_not_merged_into_it() {
+    /// Grid pixels of the rectangle that [`wall_with_rectangle`] sets on its wall.
+    fn on_rectangle(x: u32, y: u32) -> bool {
+        (12..20).contains(&x) && (3..9).contains(&y)
+    }
+
+    /// A frame of one grey `grey` over [`COLUMN_GRID`] and its detections: a wall region (label
+    /// 0) around a rectangle region ([`on_rectangle`], label 1), of fine texture `wall_texture`
+    /// and `rectangle_texture`.
+    fn wall_with_rectangle(
+        grey: u8,
+        wall_texture: f32,
+        rectangle_texture: f32,
+    ) -> (PosedFrame, Detections) {
         let (gw, gh) = COLUMN_GRID;
         let k = Intrinsics::new(60.0, 60.0, 63.5, 23.5, 128, 48).unwrap();
-        let grey = image::RgbImage::from_pixel(128, 48, image::Rgb([130, 130, 130]));
-        let frame = PosedFrame::new(0, 0, grey, None, k, Pose::IDENTITY).unwrap();
-        let on_picture = |x: u32, y: u32| (12..20).contains(&x) && (3..9).contains(&y);
-        let region = |x: u32, y: u32| u32::from(on_picture(x, y));
+        let rgb = image::RgbImage::from_pixel(128, 48, image::Rgb([grey; 3]));
+        let frame = PosedFrame::new(0, 0, rgb, None, k, Pose::IDENTITY).unwrap();
+        let region = |x: u32, y: u32| u32::from(on_rectangle(x, y));
         let instance = |label: u32| {
             let mask = Raster::from_fn(gw, gh, |x, y| region(x, y) == label);
             PlaneInstance::from_mask(mask, [0, 0, gw, gh], 4)
@@ -2247,9 +2257,23 @@ mod tests {
             labels: Raster::from_fn(gw, gh, region),
             instances: vec![instance(0), instance(1)],
             texture: Some(Raster::from_fn(gw, gh, |x, y| {
-                if on_picture(x, y) { 2.0 } else { 12.0 }
+                if on_rectangle(x, y) {
+                    rectangle_texture
+                } else {
+                    wall_texture
+                }
             })),
         };
+        (frame, det)
+    }
+
+    /// A flat picture on a textured wall (fine texture 2 against 12, as the detector measures
+    /// it), of the wall's mean colour and on the wall's plane: it stays a plane of its own, and
+    /// without the texture gate it merges into the wall.
+    #[test]
+    fn a_flat_picture_on_a_textured_wall_is_not_merged_into_it() {
+        let (gw, gh) = COLUMN_GRID;
+        let (frame, det) = wall_with_rectangle(130, 12.0, 2.0);
         // A fronto-parallel wall at 2 m.
         let mvs = column_mvs(&frame, |_| DVec3::new(0.0, 0.0, 0.5));
         let rec = reconstruct(&frame, &det, &mvs, &ReconstructConfig::default());
@@ -2259,7 +2283,7 @@ mod tests {
             "wall and picture, not {}",
             rec.planes.len()
         );
-        let picture = Raster::from_fn(gw, gh, on_picture);
+        let picture = Raster::from_fn(gw, gh, on_rectangle);
         assert!(
             rec.planes.iter().any(|p| p.mask == picture),
             "the picture keeps its mask"
@@ -2285,25 +2309,8 @@ mod tests {
     #[test]
     fn a_blank_wall_kept_apart_from_its_window_by_texture_takes_their_plane() {
         let (gw, gh) = COLUMN_GRID;
-        let k = Intrinsics::new(60.0, 60.0, 63.5, 23.5, 128, 48).unwrap();
-        let grey = image::RgbImage::from_pixel(128, 48, image::Rgb([200, 200, 200]));
-        let frame = PosedFrame::new(0, 0, grey, None, k, Pose::IDENTITY).unwrap();
-        let on_window = |x: u32, y: u32| (12..20).contains(&x) && (3..9).contains(&y);
+        let (frame, det) = wall_with_rectangle(200, 2.0, 12.0);
         let wall_edge = |x: u32| x < 2 || x >= gw - 2;
-        let region = |x: u32, y: u32| u32::from(on_window(x, y));
-        let instance = |label: u32| {
-            let mask = Raster::from_fn(gw, gh, |x, y| region(x, y) == label);
-            PlaneInstance::from_mask(mask, [0, 0, gw, gh], 4)
-        };
-        let det = Detections {
-            frame_id: 0,
-            scale: 4,
-            labels: Raster::from_fn(gw, gh, region),
-            instances: vec![instance(0), instance(1)],
-            texture: Some(Raster::from_fn(gw, gh, |x, y| {
-                if on_window(x, y) { 12.0 } else { 2.0 }
-            })),
-        };
         let wall = DVec3::new(0.0, 0.0, 0.5);
         let mut mvs = column_mvs(&frame, |_| wall);
         mvs.planes_work = Raster::from_fn(gw, gh, |x, y| {
@@ -2317,7 +2324,7 @@ mod tests {
             (-wall * s).as_vec3().to_array()
         });
         mvs.matchability_work = Raster::from_fn(gw, gh, |x, y| {
-            if on_window(x, y) || wall_edge(x) {
+            if on_rectangle(x, y) || wall_edge(x) {
                 1.0
             } else {
                 0.0
