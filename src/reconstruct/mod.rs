@@ -245,6 +245,16 @@ const THIN_MERGE_MAX_TILT: f64 = 20.0;
 /// count as flat, so `merge_texture_ratio` does not apply: the ratio of two noise levels says
 /// nothing (1.6 and a floor of 2, 4 or 8 gave subset plane AP within 0.002 of each other).
 const FLAT_TEXTURE: f64 = 4.0;
+/// Two regions are merge neighbours where they come within this many grid pixels of each other
+/// along a row or a column, not only where they touch: floor tiles parted by grout lines (seed 3,
+/// frame 180 in `--dump`: every tile its own plane), which do not merge with the darker grout,
+/// merge with each other across it. 100-frame subsets (seeds 5 / 1 / 3 / 7), plane AP 0.788 /
+/// 0.719 / 0.747 / 0.611 at 1 (touching only), 0.788 / 0.741 / 0.749 / 0.611 at 2, 0.788 / 0.750
+/// / 0.757 / 0.611 at 3, 0.788 / 0.755 / 0.754 / 0.611 at 4 and 0.788 / 0.761 / 0.754 / 0.610 at
+/// 5, where seed-3 stitched AbsRel was 0.0508 against 0.0486–0.0489 at 1–3. Full 300-frame rooms,
+/// 1 → 3: AP 0.783 / 0.684 / 0.750 / 0.608 → 0.782 / 0.711 / 0.762 / 0.607, the seed-3 map's
+/// offset error 2.23 → 2.34 cm and F-score 0.809 → 0.793 (its walls fused 0.1–0.2 cm farther off).
+const MERGE_NEIGHBOUR_REACH: usize = 3;
 /// A region is taken for a ceiling only where this fraction of its pixels look above the horizon.
 const CEILING_MIN_UPWARD: f64 = 0.9;
 
@@ -669,7 +679,7 @@ fn reconstruct_with_up(
         }
     }
 
-    // --- Merge adjacent candidates on one plane ---
+    // --- Merge neighbouring candidates on one plane (see `MERGE_NEIGHBOUR_REACH`) ---
     // Two regions merge when their union is planar (median relative inverse-depth residual of each
     // region's pixels to the pooled union plane below the gate), their normals agree and their mean
     // colours are close (photometric consistency). Greedy, best union first, in passes
@@ -686,7 +696,7 @@ fn reconstruct_with_up(
     for y in 0..gh as usize {
         for x in 0..gwu {
             let a = labels[y * gwu + x] as usize;
-            for (dx, dy) in [(1usize, 0usize), (0, 1)] {
+            for (dx, dy) in (1..=MERGE_NEIGHBOUR_REACH).flat_map(|d| [(d, 0), (0, d)]) {
                 let (xx, yy) = (x + dx, y + dy);
                 if xx < gwu && yy < gh as usize {
                     let b = labels[yy * gwu + xx] as usize;
@@ -2227,6 +2237,35 @@ mod tests {
         let q = -rec.planes[0].plane.p;
         let angle = q.angle_between(truth).to_degrees(); // measured 0.13°
         assert!(angle < 1.0, "merged normal off by {angle}°");
+    }
+
+    /// A wall parted by a dark line two grid pixels wide, as floor tiles are by grout: the two
+    /// sides never touch and neither merges with the line (their colours are far apart), yet they
+    /// are one plane.
+    #[test]
+    fn regions_parted_by_a_thin_line_of_another_colour_merge_across_it() {
+        let line = |x: u32| (15..17).contains(&x);
+        let k = column_test_frame().intrinsics;
+        let rgb = image::RgbImage::from_fn(128, 48, |x, _| {
+            image::Rgb(if line(x / 4) { [40; 3] } else { [200; 3] })
+        });
+        let frame = PosedFrame::new(0, 0, rgb, None, k, Pose::IDENTITY).unwrap();
+        let side = |x: u32| {
+            if x < 15 {
+                0
+            } else if line(x) {
+                1
+            } else {
+                2
+            }
+        };
+        let det = column_regions(3, side, |_| 1.0);
+        let mvs = column_mvs(&frame, |_| DVec3::new(0.0, 0.0, 0.5));
+        let rec = reconstruct(&frame, &det, &mvs, &ReconstructConfig::default());
+        let left = rec.planes.iter().find(|p| *p.mask.get(0, 0));
+        let left = left.expect("the left side is a plane");
+        assert!(*left.mask.get(31, 0), "the right side is another plane");
+        assert!(!*left.mask.get(15, 0), "the line merged into the wall");
     }
 
     /// Grid pixels of the rectangle that [`wall_with_rectangle`] sets on its wall.
