@@ -3061,8 +3061,9 @@ mod tests {
         assert_eq!(PlaneFit::EMPTY.footprint_width(), 0.0);
     }
 
-    /// A striped wall 4 m ahead, one detector region per stripe (2 of 160 grid columns), alternate
-    /// stripes tinted by `colour_step` in red and half of it the other way in green. Each stripe's
+    /// A striped wall 4 m ahead, one detector region per stripe (4 of 160 grid columns: wider than
+    /// `MERGE_NEIGHBOUR_REACH`, so a stripe's only merge neighbours are the two of the other tint),
+    /// alternate stripes tinted by `colour_step` in red and half of it the other way in green. Each stripe's
     /// inverse depths lean 50° about the vertical, one way and the other in turn (a wallpaper's
     /// aliased MVS depth), so neighbouring stripes' pooled normals are 100° apart, over the 45°
     /// merge gate; their depths lie within 0.4 % of the wall.
@@ -3070,7 +3071,7 @@ mod tests {
         let k = Intrinsics::new(577.0, 577.0, 319.5, 239.5, 640, 480).unwrap();
         let (gw, gh) = (160u32, 120u32);
         let k_grid = k.downscaled(4);
-        let stripe_of = |x: u32| x / 2;
+        let stripe_of = |x: u32| x / 4;
         let pale = |x: u32| stripe_of(x) % 2 == 0;
         let rgb = image::RgbImage::from_fn(640, 480, |x, _| {
             let tint = if pale(x / 4) { colour_step } else { 0 };
@@ -3079,11 +3080,11 @@ mod tests {
         let frame = PosedFrame::new(3, 0, rgb, None, k, level_camera()).unwrap();
         let lean = 0.25 * 50f32.to_radians().tan();
         let q = |x: u32, _y: u32| {
-            let centre = k_grid.ray(f64::from(stripe_of(x) * 2) + 0.5, 0.0).x as f32;
+            let centre = k_grid.ray(f64::from(stripe_of(x) * 4) + 1.5, 0.0).x as f32;
             let lean = if pale(x) { lean } else { -lean };
             Vec3::new(lean, 0.0, 0.25 - lean * centre)
         };
-        let stripes = gw / 2;
+        let stripes = gw / 4;
         let det = Detections {
             texture: None,
             frame_id: 3,
@@ -3092,7 +3093,7 @@ mod tests {
             instances: (0..stripes)
                 .map(|i| {
                     let mask = Raster::from_fn(gw, gh, |x, _| stripe_of(x) == i);
-                    instance_of(mask, [i * 8, 0, i * 8 + 8, 480])
+                    instance_of(mask, [i * 16, 0, i * 16 + 16, 480])
                 })
                 .collect(),
         };
