@@ -68,7 +68,11 @@ pub fn boundary_contacts(
                 continue;
             }
             for (dx, dy) in [(1i32, 0i32), (-1, 0), (0, 1), (0, -1)] {
-                if !accept_step(x, y, (dx, dy)) {
+                // An interior step (or one off the grid) finds nothing: skip it before the
+                // caller's test, which is the costlier one (two normalised rays).
+                let (nx, ny) = (x as i32 + dx, y as i32 + dy);
+                let inside = nx >= 0 && ny >= 0 && nx < w as i32 && ny < h as i32;
+                if !inside || *mask.get(nx as u32, ny as u32) || !accept_step(x, y, (dx, dy)) {
                     continue;
                 }
                 for step in 1..=1 + max_gap as i32 {

@@ -1912,6 +1912,8 @@ pub fn stitch_depth(
             next[cell] += 1;
         }
     }
+    // Each plane's inverse depth as a linear function of the pixel: qᵀ(K⁻¹p) = (K⁻ᵀq)ᵀp.
+    let per_pixel: Vec<Vec3> = instances.iter().map(|(_, q)| k.transpose() * *q).collect();
     let (wu, su) = (w as usize, s as usize);
     let mut out = pixel_depth.clone();
     out.as_mut_slice()
@@ -1926,11 +1928,11 @@ pub fn stitch_depth(
                     continue; // outside every mask: the pixel-planar depth stays
                 }
                 for (dx, o) in span.iter_mut().enumerate() {
-                    let r = k * Vec3::new((gx * su + dx) as f32, y as f32, 1.0);
+                    let p = Vec3::new((gx * su + dx) as f32, y as f32, 1.0);
                     // The nearest depth in range is the largest inverse depth `qᵀr` in range.
                     let mut best = STITCH_MIN_INVERSE_DEPTH;
                     for &j in over {
-                        let inverse = instances[j].1.dot(r);
+                        let inverse = per_pixel[j].dot(p);
                         if inverse > best && inverse < STITCH_MAX_INVERSE_DEPTH {
                             best = inverse;
                         }
