@@ -3064,11 +3064,11 @@ mod tests {
     }
 
     /// A striped wall 4 m ahead, one detector region per stripe (4 of 160 grid columns: wider than
-    /// `MERGE_NEIGHBOUR_REACH`, so a stripe's only merge neighbours are the two of the other tint),
-    /// alternate stripes tinted by `colour_step` in red and half of it the other way in green. Each stripe's
-    /// inverse depths lean 50° about the vertical, one way and the other in turn (a wallpaper's
-    /// aliased MVS depth), so neighbouring stripes' pooled normals are 100° apart, over the 45°
-    /// merge gate; their depths lie within 0.4 % of the wall.
+    /// `MERGE_NEIGHBOUR_REACH`, so a stripe's only merge neighbours are the two of the other
+    /// tint), alternate stripes tinted by `colour_step` in red and half of it the other way in
+    /// green. Each stripe's inverse depths lean 50° about the vertical, one way and the other in
+    /// turn (a wallpaper's aliased MVS depth), so neighbouring stripes' pooled normals are 100°
+    /// apart, over the 45° merge gate; their depths lie within 0.4 % of the wall.
     fn striped_wall(colour_step: u8) -> Reconstruction {
         let k = Intrinsics::new(577.0, 577.0, 319.5, 239.5, 640, 480).unwrap();
         let (gw, gh) = (160u32, 120u32);
