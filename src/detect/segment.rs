@@ -45,14 +45,15 @@ impl Forest {
 /// their bit patterns order as they do. An LSD radix sort over the bits of the ~77 000 edges of a
 /// 160×120 grid took detection from 4.09 to 3.26 ms (criterion, 2-core VM), where the comparison
 /// sort had been 43 % of it; three passes of 11 bits, their histograms counted in one sweep,
-/// instead of four of 8 saved another ~0.3 ms.
+/// instead of four of 8: detection 3.93–4.11 → 3.44–3.70 ms (four interleaved criterion pairs).
 fn sort_by_weight(edges: &mut Vec<(f32, u32, u32)>) {
     const BITS: u32 = 11;
+    const PASSES: usize = u32::BITS.div_ceil(BITS) as usize; // over the 32 bits of an f32
     const BUCKETS: usize = 1 << BITS;
     let digit = |e: &(f32, u32, u32), pass: u32| {
         ((e.0.to_bits() >> (pass * BITS)) as usize) & (BUCKETS - 1)
     };
-    let mut counts = vec![[0usize; BUCKETS]; 3];
+    let mut counts = vec![[0usize; BUCKETS]; PASSES];
     for e in edges.iter() {
         for (pass, c) in counts.iter_mut().enumerate() {
             c[digit(e, pass as u32)] += 1;

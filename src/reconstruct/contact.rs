@@ -69,7 +69,8 @@ pub fn boundary_contacts(
             }
             for (dx, dy) in [(1i32, 0i32), (-1, 0), (0, 1), (0, -1)] {
                 // An interior step (or one off the grid) finds nothing: skip it before the
-                // caller's test, which is the costlier one (two normalised rays).
+                // caller's test, which may be costlier (`floor_contacts_below` normalises two
+                // rays).
                 let (nx, ny) = (x as i32 + dx, y as i32 + dy);
                 let inside = nx >= 0 && ny >= 0 && nx < w as i32 && ny < h as i32;
                 if !inside || *mask.get(nx as u32, ny as u32) || !accept_step(x, y, (dx, dy)) {

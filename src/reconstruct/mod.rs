@@ -2155,8 +2155,13 @@ mod tests {
     /// The 128 × 48 frame (a [`COLUMN_GRID`] detector grid) of the column-region tests, at the
     /// origin.
     fn column_test_frame() -> PosedFrame {
+        column_test_frame_with(image::RgbImage::new(128, 48))
+    }
+
+    /// [`column_test_frame`] with the colour image `rgb` (128 × 48).
+    fn column_test_frame_with(rgb: image::RgbImage) -> PosedFrame {
         let k = Intrinsics::new(60.0, 60.0, 63.5, 23.5, 128, 48).unwrap();
-        PosedFrame::new(0, 0, image::RgbImage::new(128, 48), None, k, Pose::IDENTITY).unwrap()
+        PosedFrame::new(0, 0, rgb, None, k, Pose::IDENTITY).unwrap()
     }
 
     /// The detector grid of [`column_test_frame`].
@@ -2247,11 +2252,9 @@ mod tests {
     #[test]
     fn regions_parted_by_a_thin_line_of_another_colour_merge_across_it() {
         let line = |x: u32| (15..17).contains(&x);
-        let k = column_test_frame().intrinsics;
-        let rgb = image::RgbImage::from_fn(128, 48, |x, _| {
+        let frame = column_test_frame_with(image::RgbImage::from_fn(128, 48, |x, _| {
             image::Rgb(if line(x / 4) { [40; 3] } else { [200; 3] })
-        });
-        let frame = PosedFrame::new(0, 0, rgb, None, k, Pose::IDENTITY).unwrap();
+        }));
         let side = |x: u32| {
             if x < 15 {
                 0
@@ -2284,9 +2287,8 @@ mod tests {
         rectangle_texture: f32,
     ) -> (PosedFrame, Detections) {
         let (gw, gh) = COLUMN_GRID;
-        let k = Intrinsics::new(60.0, 60.0, 63.5, 23.5, 128, 48).unwrap();
-        let rgb = image::RgbImage::from_pixel(128, 48, image::Rgb([grey; 3]));
-        let frame = PosedFrame::new(0, 0, rgb, None, k, Pose::IDENTITY).unwrap();
+        let frame =
+            column_test_frame_with(image::RgbImage::from_pixel(128, 48, image::Rgb([grey; 3])));
         let region = |x: u32, y: u32| u32::from(on_rectangle(x, y));
         let instance = |label: u32| {
             let mask = Raster::from_fn(gw, gh, |x, y| region(x, y) == label);
