@@ -25,7 +25,10 @@
 //! pixel-planar depth.
 
 mod ceiling;
+mod class;
 mod contact;
+mod grid;
+mod merge;
 mod split;
 
 use crate::classes::PlaneClass;
@@ -38,6 +41,7 @@ use crate::mvs::MvsOutput;
 use crate::raster::{DepthMap, Raster};
 use crate::stats::{median, weighted_median};
 use glam::{DVec3, Vec3};
+use grid::{FrameGrid, Residuals, relative_residual};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
@@ -58,7 +62,7 @@ pub struct ReconstructConfig {
     /// union decides). By default 45 (measured on four synthetic rooms, 100 frames each: mean plane
     /// AP 0.441 at 45, 0.439 at 90). The normal of a thin stripe of a striped wall can be 45–100°
     /// off in azimuth: a thin upright pair may merge over this gate under stricter colour and depth
-    /// tests (`THIN_FOOTPRINT_WIDTH`).
+    /// tests (`merge::THIN_FOOTPRINT_WIDTH`).
     pub merge_angle_deg: f32,
     /// Two regions merge when the median relative inverse-depth residual of each region's pixels to
     /// their union's pooled plane is below this. By default 0.05.
@@ -72,7 +76,7 @@ pub struct ReconstructConfig {
     pub merge_colour: f32,
     /// Two regions whose union is upright do not merge where the mean fine texture
     /// ([`Detections::texture`]) of one exceeds this many times the other's (and
-    /// [`FLAT_TEXTURE`]): a flat picture, window or door on a striped or grained wall of the same
+    /// `merge::FLAT_TEXTURE`): a flat picture, window or door on a striped or grained wall of the same
     /// mean colour, which lies on the wall's plane, was merged into it (seed-1 picture 7, 35 000
     /// pixels per image, found in none of its 24 images of a 100-frame subset). By default 1.6;
     /// 0 turns it off. On 100-frame subsets of four 300-frame rooms (seeds 5 / 1 / 3 / 7), plane
@@ -116,11 +120,6 @@ pub struct ReconstructConfig {
     /// 0.1 and 0.25 lose most of the plane-AP gain of the weighting). By default 0.03.
     pub min_reliable_fraction: f32,
 }
-
-/// Merging runs in passes of one merge per region (scores of touched regions go stale) until
-/// nothing merges, at most this many: a wall over-segmented into n stripes needs about log₂ n
-/// passes (the earlier fixed 3 left a striped wall in five or more pieces).
-const MAX_MERGE_PASSES: usize = 16;
 
 /// Pooling weight of an unreliable pixel relative to a reliable one (not 0, so that a region
 /// without any reliable pixel still pools its own planes).
@@ -169,17 +168,6 @@ const TURNED_MAX_DEG: f64 = 45.0;
 /// 0.67 m² upright plane in the map (21 of its 22 observations' points 3–7 cm below the floor on
 /// average, one 9 cm above; map precision 0.600 → 0.750 there).
 const UPRIGHT_MIN_HEIGHT_M: f64 = 0.05;
-/// A small bright upright plane is a window only where its mean colour is pale (HSV saturation
-/// below this), as white light and a bright sky are; a bright part of a poster is a picture. The
-/// synthetic rooms' GT windows have mean-colour saturations of 0.002–0.10 and their pictures
-/// 0.125–0.42 (every 15th frame); the detected bright poster parts that were called windows are
-/// more saturated (seed-5 semantic mAP the same at 0.15, 0.2 and 0.3), and a bright blue sky is
-/// about 0.3.
-const WINDOW_MAX_SATURATION: f64 = 0.3;
-/// A plane hangs on the wall it adjoins (see `hung_on_a_wall`) within this angle, degrees …
-const HUNG_MAX_ANGLE_DEG: f64 = 5.0;
-/// … and this relative difference of their distances.
-const HUNG_MAX_OFFSET: f64 = 0.03;
 /// A plane is framed by another (see `onto_framing_planes`) that owns at least this share of its
 /// outline …
 const FRAMED_MIN_OUTLINE: f64 = 0.5;
@@ -203,58 +191,8 @@ const MANHATTAN_VOTE_AREA: f64 = 0.03;
 /// estimate ([`ManhattanEstimator`] needs a weight of 1).
 const MANHATTAN_VOTE_WEIGHT: f64 = 0.1;
 /// A small upright plane whose mask adjoins the floor's in at least this many pixels stands on it
-/// and is classed as furniture by its extent ([`furniture_face_class`]) …
+/// and is classed as furniture by its extent (`class::furniture_face_class`).
 const FACE_MIN_FLOOR_CONTACTS: usize = 6;
-/// … a wall where its top is more than this above the floor, m …
-const FACE_WALL_TOP_M: f64 = 2.0;
-/// … a bed or sofa where its top is less than this, m, …
-const FACE_SOFA_TOP_M: f64 = 0.95;
-/// … and it is wider than this, m; else a box where its top is less than this …
-const FACE_SOFA_WIDTH_M: f64 = 1.0;
-/// … m, else a cabinet.
-const FACE_LOW_TOP_M: f64 = 0.65;
-/// A merge side is thin where its footprint is narrower than this (`PlaneFit::footprint_width`,
-/// normalised image units: about a 20-pixel strip at a focal length of 577 px). A thin side merges
-/// across the angle gate only with a mean colour closer than this (0–255 per channel, L2) …
-const THIN_FOOTPRINT_WIDTH: f64 = 0.01;
-/// Two upright regions whose floor contacts lie this far apart along their union's normal
-/// (relative to the farther) do not merge: a cabinet front before its wall, of a colour near the
-/// wall's, whose plane MVS depth lies within `merge_depth` of the wall's (seed-3 frame 98: merged,
-/// the wall took the cabinet's floor line and stood in front of itself; that frame's stitched
-/// AbsRel 0.057 → 0.030 with this gate). Full 300-frame rooms,
-/// seeds 5 / 1 / 3 / 7: plane AP 0.740 / 0.614 / 0.690 / 0.603 → 0.742 / 0.614 / 0.721 / 0.607,
-/// AP@0.2 m 0.656 / 0.551 / 0.576 / 0.503 → 0.658 / 0.551 / 0.622 / 0.504, seed-3 map precision
-/// 0.75 → 1.0 (F-score 0.709 → 0.809), seed-7 stitched AbsRel 0.0307 → 0.0314; 100-frame subsets
-/// at 0.04 / 0.06 / 0.10: seed-3 AP 0.724 / 0.724 / 0.704, the others within 0.001.
-const CONTACTS_APART_FRACTION: f64 = 0.06;
-/// … where each has at least this many floor contacts (100-frame subsets at 3 / 6 / 12: seed-3
-/// AP 0.725 / 0.724 / 0.721, the other rooms within 0.001).
-const MERGE_MIN_FLOOR_CONTACTS: usize = 6;
-const THIN_MERGE_COLOUR: f64 = 30.0;
-/// … and both sides within this fraction of `merge_depth` of the union's plane. The thin pairs
-/// over the angle gate that `merge_depth` alone would merge (100-frame subsets, 10th–90th
-/// percentile): on seed 1's striped wallpaper 5–34 colour levels apart and 0.007–0.042 off their
-/// union (median 0.019); on seed 7 10–45 levels and 0.018–0.046 (median 0.034).
-const THIN_MERGE_DEPTH_FRACTION: f32 = 0.5;
-/// … and where both sides are upright within this many degrees (they differ in azimuth only, as a
-/// stripe's noisy normal does). Without this condition seed 3's map confirmed a false upright
-/// plane at floor height (precision 0.75 → 0.60), presumably a thin floor strip along a wall's
-/// foot, which lies on the wall's plane at their contact line (not traced).
-const THIN_MERGE_MAX_TILT: f64 = 20.0;
-/// Mean fine texture (colour standard deviation, 0–255) at or below which both regions of a pair
-/// count as flat, so `merge_texture_ratio` does not apply: the ratio of two noise levels says
-/// nothing (1.6 and a floor of 2, 4 or 8 gave subset plane AP within 0.002 of each other).
-const FLAT_TEXTURE: f64 = 4.0;
-/// Two regions are merge neighbours where they come within this many grid pixels of each other
-/// along a row or a column, not only where they touch: floor tiles parted by grout lines (seed 3,
-/// frame 180 in `--dump`: every tile its own plane), which do not merge with the darker grout,
-/// merge with each other across it. 100-frame subsets (seeds 5 / 1 / 3 / 7), plane AP 0.788 /
-/// 0.719 / 0.747 / 0.611 at 1 (touching only), 0.788 / 0.741 / 0.749 / 0.611 at 2, 0.788 / 0.750
-/// / 0.757 / 0.611 at 3, 0.788 / 0.755 / 0.754 / 0.611 at 4 and 0.788 / 0.761 / 0.754 / 0.610 at
-/// 5, where seed-3 stitched AbsRel was 0.0508 against 0.0486–0.0489 at 1–3. Full 300-frame rooms,
-/// 1 → 3: AP 0.783 / 0.684 / 0.750 / 0.608 → 0.782 / 0.711 / 0.762 / 0.607, the seed-3 map's
-/// offset error 2.23 → 2.34 cm and F-score 0.809 → 0.793 (its walls fused 0.1–0.2 cm farther off).
-const MERGE_NEIGHBOUR_REACH: usize = 3;
 /// A region is taken for a ceiling only where this fraction of its pixels look above the horizon.
 const CEILING_MIN_UPWARD: f64 = 0.9;
 
@@ -375,13 +313,6 @@ impl PlaneFit {
     }
 }
 
-/// Relative inverse-depth residual `|s − qᵀr| / qᵀr` of a pixel with ray `r` and inverse depth
-/// `s` to the plane `q`, where the plane lies in front of the camera there and `s` is finite.
-fn relative_residual(q: DVec3, r: DVec3, s: f64) -> Option<f64> {
-    let s_plane = q.dot(r);
-    (s_plane > 0.0 && s.is_finite()).then(|| ((s - s_plane) / s_plane).abs())
-}
-
 /// The camera's height above a level region from its own reliable MVS points: their weighted
 /// median height, each weighted by depth⁻² (the inverse variance of a point's height where the MVS
 /// error is constant in inverse depth), the near floor fixing the height best. The depth of the
@@ -389,21 +320,15 @@ fn relative_residual(q: DVec3, r: DVec3, s: f64) -> Option<f64> {
 /// weigh more and read the floor higher (with its own depth⁻³ the frames' floors of the seed-7
 /// room were 0.7 cm high at the median, 0.1 cm low with this; `planemvs eval --stage final`, full
 /// sequence). `None` without such points.
-fn near_height(
-    k: &Kept,
-    up_cam: DVec3,
-    q_at: &impl Fn(u32, u32) -> Vec3,
-    ray: &impl Fn(u32, u32) -> DVec3,
-    reliable_at: &impl Fn(u32, u32) -> bool,
-) -> Option<f64> {
+fn near_height(k: &Kept, up_cam: DVec3, grid: &FrameGrid) -> Option<f64> {
     let mut samples: Vec<(f64, f64)> = Vec::new();
     for y in k.bbox[1]..k.bbox[3] {
         for x in k.bbox[0]..k.bbox[2] {
-            if !*k.mask.get(x, y) || !reliable_at(x, y) {
+            if !*k.mask.get(x, y) || !grid.reliable(x, y) {
                 continue;
             }
-            let r = ray(x, y);
-            let s = f64::from(q_at(x, y).dot(r.as_vec3()));
+            let r = grid.ray(x, y);
+            let s = grid.inverse_depth(x, y);
             if !(s.is_finite() && s > 0.0) {
                 continue;
             }
@@ -430,7 +355,7 @@ struct Candidate {
     pixels: f64,
     members: Vec<usize>,
     /// Where its pixels meet the stream's floor (camera frame), for the merge gate of
-    /// [`CONTACTS_APART_FRACTION`]; empty before the stream has a floor.
+    /// `merge::CONTACTS_APART_FRACTION`; empty before the stream has a floor.
     floor_contacts: Vec<DVec3>,
 }
 
@@ -497,14 +422,6 @@ impl Candidate {
         self.members.extend(other.members);
         self.floor_contacts.extend(other.floor_contacts);
     }
-}
-
-fn union_find_root(parent: &mut [usize], mut x: usize) -> usize {
-    while parent[x] != x {
-        parent[x] = parent[parent[x]];
-        x = parent[x];
-    }
-    x
 }
 
 /// Reconstruction of a stream: the settings and, where the world up is not given, its running
@@ -592,25 +509,7 @@ fn reconstruct_with_up(
     let (gw, gh) = det.labels.size();
     let k_grid = frame.intrinsics.downscaled(det.scale);
     let n_grid = (gw * gh) as usize;
-    // The value of an MVS working-resolution raster at a detector-grid pixel (nearest working
-    // pixel if the grids differ).
-    fn at_grid<T: Copy>(work: &Raster<T>, (gw, gh): (u32, u32), x: u32, y: u32) -> T {
-        let (mw, mh) = work.size();
-        *work.get((x * mw / gw).min(mw - 1), (y * mh / gh).min(mh - 1))
-    }
-    // Per-pixel q = −p on the detector grid.
-    let q_at =
-        |x: u32, y: u32| -> Vec3 { -Vec3::from_array(at_grid(&mvs.planes_work, (gw, gh), x, y)) };
-    let ray = |x: u32, y: u32| k_grid.ray(f64::from(x), f64::from(y));
-    let reliable_at = |x: u32, y: u32| -> bool {
-        at_grid(&mvs.matchability_work, (gw, gh), x, y) >= config.min_matchability
-    };
-    // Relative inverse-depth residual of pixel (x, y) to the plane q, where the plane lies in front
-    // of the camera there.
-    let residual_at = |q: DVec3, x: u32, y: u32| -> Option<f32> {
-        let r = ray(x, y);
-        relative_residual(q, r, f64::from(q_at(x, y).dot(r.as_vec3()))).map(|res| res as f32)
-    };
+    let grid = FrameGrid::new(k_grid, (gw, gh), mvs, config.min_matchability);
 
     // --- Regions on two planes (faces of one colour) are cut where the planes meet ---
     let pose = frame.world_from_cam;
@@ -622,9 +521,9 @@ fn reconstruct_with_up(
             let mut points = Vec::new();
             for y in ys {
                 for x in xs.clone() {
-                    if *inst.mask.get(x, y) && *inst.soft.get(x, y) > 0.5 && reliable_at(x, y) {
-                        let r = ray(x, y);
-                        let s = f64::from(q_at(x, y).dot(r.as_vec3()));
+                    if *inst.mask.get(x, y) && *inst.soft.get(x, y) > 0.5 && grid.reliable(x, y) {
+                        let r = grid.ray(x, y);
+                        let s = grid.inverse_depth(x, y);
                         if s.is_finite() && s > 0.0 {
                             points.push(split::RayPoint { x, y, r, s });
                         }
@@ -633,7 +532,7 @@ fn reconstruct_with_up(
             }
             points
         },
-        ray,
+        |x, y| grid.ray(x, y),
         up_cam,
     );
     let det = split_det.as_ref().unwrap_or(det);
@@ -661,13 +560,13 @@ fn reconstruct_with_up(
                     .as_ref()
                     .map_or(0.0, |t| f64::from(*t.get(x, y)));
                 if sigma > 0.5 {
-                    let sigma = if reliable_at(x, y) {
+                    let sigma = if grid.reliable(x, y) {
                         sigma
                     } else {
                         sigma * UNRELIABLE_WEIGHT
                     };
-                    let q = q_at(x, y).as_dvec3();
-                    let r = ray(x, y);
+                    let q = grid.q(x, y).as_dvec3();
+                    let r = grid.ray(x, y);
                     let s_pixel = q.dot(r);
                     if q.is_finite() && s_pixel > 0.0 {
                         c.sq += q * sigma;
@@ -679,202 +578,14 @@ fn reconstruct_with_up(
         }
     }
 
-    // --- Merge neighbouring candidates on one plane (see `MERGE_NEIGHBOUR_REACH`) ---
-    // Two regions merge when their union is planar (median relative inverse-depth residual of each
-    // region's pixels to the pooled union plane below the gate), their normals agree and their mean
-    // colours are close (photometric consistency). Greedy, best union first, in passes
-    // until nothing merges.
-    let labels = det.labels.as_slice();
-    let gwu = gw as usize;
-    let mut pixels: Vec<Vec<(u32, u32)>> = vec![Vec::new(); cands.len()];
-    for (i, &l) in labels.iter().enumerate() {
-        if (l as usize) < pixels.len() {
-            pixels[l as usize].push(((i % gwu) as u32, (i / gwu) as u32));
-        }
-    }
-    let mut pairs: Vec<(usize, usize)> = Vec::new();
-    for y in 0..gh as usize {
-        for x in 0..gwu {
-            let a = labels[y * gwu + x] as usize;
-            for (dx, dy) in (1..=MERGE_NEIGHBOUR_REACH).flat_map(|d| [(d, 0), (0, d)]) {
-                let (xx, yy) = (x + dx, y + dy);
-                if xx < gwu && yy < gh as usize {
-                    let b = labels[yy * gwu + xx] as usize;
-                    if a != b && a < cands.len() && b < cands.len() {
-                        pairs.push((a.min(b), a.max(b)));
-                    }
-                }
-            }
-        }
-    }
-    pairs.sort_unstable();
-    pairs.dedup();
-    // `outline_ok`: whether the median may be over the reliable pixels alone (see
-    // `Residuals::median`); merges never do, since a textureless object's interior would otherwise
-    // be glued to the textured surface behind it on the strength of the surface's pixels alone.
-    let residual_of = |q: DVec3, members: &[usize], outline_ok: bool| -> f32 {
-        let mut r = Residuals::default();
-        for &m in members {
-            for &(x, y) in pixels[m].iter().step_by(2) {
-                if let Some(res) = residual_at(q, x, y) {
-                    r.push(res, outline_ok && reliable_at(x, y));
-                }
-            }
-        }
-        r.median(config.min_reliable_fraction)
-            .unwrap_or(f32::INFINITY)
-    };
-    // The merge's depth test: the larger of two regions' median residuals (over all their pixels)
-    // to the plane `q` of their union. Each side must lie on it: a median over the union alone
-    // lets a large floor swallow the small desk top parallel to it.
-    let sides_off_plane = |q: DVec3, ca: &Candidate, cb: &Candidate| -> f32 {
-        residual_of(q, &ca.members, false).max(residual_of(q, &cb.members, false))
-    };
+    // --- Merge neighbouring candidates on one plane (`merge`) ---
     // The camera's height above the floor the stream has seen before this frame.
     let stream_height = world_up.and_then(|up| Some(pose.translation.dot(up) - floor.floor(up)?));
-    // Where each region meets the stream's floor: regions on it (their pixels fit its plane) are
-    // the floor. Two upright regions standing on it along lines at different distances are two
-    // surfaces, however well their pixels fit one plane (see `CONTACTS_APART_FRACTION`).
-    if let Some(floor_q) = up_cam
+    let floor_q = up_cam
         .zip(stream_height.filter(|h| *h > 0.0))
-        .map(|(up, h)| -up / h)
-    {
-        let mut on_floor = Raster::filled(gw, gh, false);
-        for (k, c) in cands.iter().enumerate() {
-            if c.s > 0.0 && residual_of(floor_q, &[k], true) < config.merge_depth {
-                for &(x, y) in &pixels[k] {
-                    *on_floor.get_mut(x, y) = true;
-                }
-            }
-        }
-        for (k, inst) in det.instances.iter().enumerate() {
-            let (xs, ys) = inst.grid_box(det.scale);
-            let bbox = [xs.start, ys.start, xs.end, ys.end];
-            cands[k].floor_contacts =
-                contact::floor_contacts(&inst.mask, bbox, &on_floor, &k_grid, floor_q);
-        }
-    }
-    // Whether two regions meet the floor along lines at different distances from the plane `q`.
-    let contacts_apart = |ca: &Candidate, cb: &Candidate, q: DVec3| -> bool {
-        let Some(n) = q.try_normalize() else {
-            return false;
-        };
-        let distance = |c: &Candidate| {
-            (c.floor_contacts.len() >= MERGE_MIN_FLOOR_CONTACTS)
-                .then(|| median(c.floor_contacts.iter().map(|x| n.dot(*x)).collect()))
-                .flatten()
-        };
-        match (distance(ca), distance(cb)) {
-            (Some(a), Some(b)) => (a - b).abs() > CONTACTS_APART_FRACTION * a.abs().max(b.abs()),
-            _ => false,
-        }
-    };
-    // Whether one region is textured and the other flat (see `merge_texture_ratio`).
-    let textures_differ = |ca: &Candidate, cb: &Candidate| -> bool {
-        let (ta, tb) = (
-            ca.texture / ca.pixels.max(1.0),
-            cb.texture / cb.pixels.max(1.0),
-        );
-        let ratio = f64::from(config.merge_texture_ratio);
-        ratio > 0.0 && ta.max(tb) > FLAT_TEXTURE && ta.max(tb) > ratio * ta.min(tb)
-    };
-    let mut parent: Vec<usize> = (0..cands.len()).collect();
-    let cos_gate = f64::from(config.merge_angle_deg).to_radians().cos();
-    // Pairs refused by texture alone before the depth test: a blank wall kept apart from the
-    // textured window on it may take their union's plane (see the planarity test).
-    let mut texture_partners: Vec<(usize, usize)> = Vec::new();
-    for _pass in 0..MAX_MERGE_PASSES {
-        let mut roots: Vec<(usize, usize)> = pairs
-            .iter()
-            .map(|&(a, b)| {
-                (
-                    union_find_root(&mut parent, a),
-                    union_find_root(&mut parent, b),
-                )
-            })
-            .filter(|(a, b)| a != b)
-            .map(|(a, b)| (a.min(b), a.max(b)))
-            .collect();
-        roots.sort_unstable();
-        roots.dedup();
-        let mut scored: Vec<(f32, usize, usize)> = roots
-            .iter()
-            .filter_map(|&(a, b)| {
-                let (ca, cb) = (&cands[a], &cands[b]);
-                // A region with no pooled plane (no pixel with σ > 0.5: a stripe one grid pixel
-                // wide) has no normal to disagree with; it joins a neighbour on colour and depth.
-                // On seed 1's striped wallpaper such stripes parted walls into pieces that never
-                // touched (frame 100: three); full room plane AP 0.567 → 0.614, AP@0.2 m 0.514 →
-                // 0.551, seeds 5 / 3 / 7 unchanged within 0.001.
-                let unpooled = ca.s <= 0.0 || cb.s <= 0.0;
-                if ca.s <= 0.0 && cb.s <= 0.0 {
-                    return None;
-                }
-                let cos = if unpooled {
-                    1.0
-                } else {
-                    ca.q().normalize_or_zero().dot(cb.q().normalize_or_zero())
-                };
-                let colour =
-                    (ca.colour / ca.pixels.max(1.0) - cb.colour / cb.pixels.max(1.0)).length();
-                let union = ca.pooled_with(cb);
-                // The pooled normal of a thin region (a stripe of a striped wall) says little across
-                // it: such a pair may merge whatever the angle where their colours are closer and
-                // both lie closer on the union's plane.
-                let tilted = cos <= cos_gate;
-                let upright = |c: &Candidate| {
-                    up_cam
-                        .and_then(|up| tilt(c.q(), up))
-                        .is_some_and(|t| t < THIN_MERGE_MAX_TILT.to_radians())
-                };
-                let thin = tilted
-                    && ca.fit.footprint_width().min(cb.fit.footprint_width())
-                        < THIN_FOOTPRINT_WIDTH
-                    && upright(ca)
-                    && upright(cb);
-                if (tilted && !(thin && colour < THIN_MERGE_COLOUR))
-                    || colour >= f64::from(config.merge_colour)
-                {
-                    return None;
-                }
-                let q = union.q();
-                if upright(&union) && contacts_apart(ca, cb, q) {
-                    return None;
-                }
-                if upright(&union) && textures_differ(ca, cb) {
-                    texture_partners.push((a, b));
-                    return None;
-                }
-                let r = sides_off_plane(q, ca, cb);
-                let gate = if tilted {
-                    config.merge_depth * THIN_MERGE_DEPTH_FRACTION
-                } else {
-                    config.merge_depth
-                };
-                (r < gate).then_some((r, a, b))
-            })
-            .collect();
-        if scored.is_empty() {
-            break;
-        }
-        scored.sort_by(|x, y| x.0.total_cmp(&y.0));
-        let mut touched = vec![false; cands.len()];
-        for (_, a, b) in scored {
-            let (ra, rb) = (
-                union_find_root(&mut parent, a),
-                union_find_root(&mut parent, b),
-            );
-            // One merge per region per pass: the scores of touched regions are stale.
-            if ra == rb || touched[ra] || touched[rb] {
-                continue;
-            }
-            touched[ra] = true;
-            touched[rb] = true;
-            parent[rb] = ra;
-            let moved = std::mem::replace(&mut cands[rb], Candidate::empty());
-            cands[ra].absorb(moved);
-        }
-    }
+        .map(|(up, h)| -up / h);
+    let regions = merge::RegionPixels::new(&grid, &det.labels, cands.len(), config);
+    let partners = merge::merge_candidates(&mut cands, det, &regions, config, up_cam, floor_q);
 
     // --- Planarity, area, score, class ---
     let manhattan_snap = f64::from(config.manhattan_snap_deg).to_radians();
@@ -884,22 +595,6 @@ fn reconstruct_with_up(
         }
         _ => None,
     };
-    let mut partners: Vec<Vec<usize>> = vec![Vec::new(); cands.len()];
-    for (a, b) in texture_partners {
-        let (ra, rb) = (
-            union_find_root(&mut parent, a),
-            union_find_root(&mut parent, b),
-        );
-        if ra != rb {
-            partners[ra].push(rb);
-            partners[rb].push(ra);
-        }
-    }
-    // A pair refused in several passes is recorded once per pass.
-    for p in &mut partners {
-        p.sort_unstable();
-        p.dedup();
-    }
     // The plane the pixels of `c` fit (gravity-snapped where they agree), and the same held to
     // the wall directions where it is upright and near them. Planarity is judged on the first:
     // a wall held to the wall directions fits its own tilted MVS depth worse, and was rejected
@@ -910,8 +605,8 @@ fn reconstruct_with_up(
                 let snapped = c.q_snapped(up, f64::from(config.gravity_snap_deg).to_radians());
                 // Keep the snapped plane only where the pixels agree with it about as well.
                 let (rs, ru) = (
-                    residual_of(snapped, &c.members, true),
-                    residual_of(c.q(), &c.members, true),
+                    regions.residual(snapped, &c.members, true),
+                    regions.residual(c.q(), &c.members, true),
                 );
                 if rs <= (ru * 1.25).max(ru + 0.005) {
                     snapped
@@ -937,7 +632,8 @@ fn reconstruct_with_up(
     };
     let mut kept: Vec<Kept> = Vec::new();
     for (i, c) in cands.iter().enumerate() {
-        if union_find_root(&mut parent, i) != i || c.members.is_empty() || c.s <= 0.0 {
+        // A candidate merged into another is left without members.
+        if c.members.is_empty() || c.s <= 0.0 {
             continue;
         }
         let (mut fitted, mut held) = plane_of(c);
@@ -948,7 +644,8 @@ fn reconstruct_with_up(
         // depth test) that does not fit its own plane takes their union's: a blank wall whose
         // matched pixels lie along its edges, where other surfaces meet it, had been planar
         // through the window on it, whose matched pixels fit.
-        if !partners[i].is_empty() && residual_of(fitted, &c.members, true) > config.planarity_gate
+        if !partners[i].is_empty()
+            && regions.residual(fitted, &c.members, true) > config.planarity_gate
         {
             let best = partners[i]
                 .iter()
@@ -958,9 +655,9 @@ fn reconstruct_with_up(
                         members: [c.members.as_slice(), other.members.as_slice()].concat(),
                         ..c.pooled_with(other)
                     };
-                    let depth_test = sides_off_plane(union.q(), c, other);
+                    let depth_test = regions.sides_off_plane(union.q(), c, other);
                     let (f, h) = plane_of(&union);
-                    (depth_test, residual_of(f, &c.members, false), f, h)
+                    (depth_test, regions.residual(f, &c.members, false), f, h)
                 })
                 .filter(|b| b.0 < config.merge_depth)
                 .min_by(|a, b| a.1.total_cmp(&b.1));
@@ -987,8 +684,8 @@ fn reconstruct_with_up(
                             bbox[2].max(x + 1),
                             bbox[3].max(y + 1),
                         ];
-                        if let Some(res) = residual_at(fitted, x, y) {
-                            residuals.push(res, reliable_at(x, y));
+                        if let Some(res) = grid.residual(fitted, x, y) {
+                            residuals.push(res, grid.reliable(x, y));
                         }
                     }
                 }
@@ -1037,7 +734,7 @@ fn reconstruct_with_up(
     // lowest surface, near points 1.1 m below the camera, pooled plane 1.96–2.48 m (classes of
     // frames 240–299, semantic mAP 0.562 → 0.621 with the near height).
     let lowest = lowest.map(|(dist, weight, k)| {
-        let near = up_cam.and_then(|up_c| near_height(k, up_c, &q_at, &ray, &reliable_at));
+        let near = up_cam.and_then(|up_c| near_height(k, up_c, &grid));
         (near.unwrap_or(dist), weight)
     });
     let own_height = lowest.map(|(height, _)| height);
@@ -1073,8 +770,8 @@ fn reconstruct_with_up(
             let mut total = 0usize;
             for (x, y) in k.pixels() {
                 total += 1;
-                if let Some(r) = residual_at(floor_q, x, y) {
-                    residuals.push(r, reliable_at(x, y));
+                if let Some(r) = grid.residual(floor_q, x, y) {
+                    residuals.push(r, grid.reliable(x, y));
                 }
             }
             (residuals.all.len() as f64 >= ON_FLOOR_MIN_SHARE * total as f64)
@@ -1143,10 +840,10 @@ fn reconstruct_with_up(
                     // The mask's matched MVS points.
                     let matched: Vec<DVec3> = (bbox[1]..bbox[3])
                         .flat_map(|y| (bbox[0]..bbox[2]).map(move |x| (x, y)))
-                        .filter(|&(x, y)| *mask.get(x, y) && reliable_at(x, y))
+                        .filter(|&(x, y)| *mask.get(x, y) && grid.reliable(x, y))
                         .filter_map(|(x, y)| {
-                            let r = ray(x, y);
-                            let s = f64::from(q_at(x, y).dot(r.as_vec3()));
+                            let r = grid.ray(x, y);
+                            let s = grid.inverse_depth(x, y);
                             (s > 0.0).then(|| r / s)
                         })
                         .collect();
@@ -1165,9 +862,9 @@ fn reconstruct_with_up(
             for y in bbox[1]..bbox[3] {
                 for x in bbox[0]..bbox[2] {
                     if *mask.get(x, y)
-                        && let Some(r) = residual_at(q, x, y)
+                        && let Some(r) = grid.residual(q, x, y)
                     {
-                        residuals.push(r, reliable_at(x, y));
+                        residuals.push(r, grid.reliable(x, y));
                     }
                 }
             }
@@ -1229,7 +926,7 @@ fn reconstruct_with_up(
                 // A blank region's matched pixels lie on its outline, where they take the depth of
                 // whatever occludes it (a lamp globe before a white wall): they cannot refute its
                 // line.
-                let reliable = k.pixels().filter(|&(x, y)| reliable_at(x, y)).count();
+                let reliable = k.pixels().filter(|&(x, y)| grid.reliable(x, y)).count();
                 let max_residual = if (reliable as f64) < BLANK_MAX_RELIABLE * k.area as f64 {
                     f32::INFINITY
                 } else {
@@ -1312,7 +1009,7 @@ fn reconstruct_with_up(
             .iter_mut()
             .filter(|k| floor_of_stream && k.planar && upright(k.q))
         {
-            let heights = k.points_on_plane(&ray).map(|p| up.dot(p) + floor_h);
+            let heights = k.points_on_plane(&k_grid).map(|p| up.dot(p) + floor_h);
             if median(heights.collect()).is_none_or(|h| h < UPRIGHT_MIN_HEIGHT_M) {
                 k.planar = false;
             }
@@ -1361,7 +1058,7 @@ fn reconstruct_with_up(
                 for x in k.bbox[0]..k.bbox[2] {
                     if *k.mask.get(x, y) {
                         pixels += 1;
-                        upward += usize::from(ray(x, y).dot(up) > 0.0);
+                        upward += usize::from(grid.ray(x, y).dot(up) > 0.0);
                     }
                 }
             }
@@ -1374,8 +1071,8 @@ fn reconstruct_with_up(
                 // in front of the ceiling is not the ceiling: the ceiling is what lies farthest
                 // along an upward ray.
                 let pixels = k.pixels().map(|(x, y)| {
-                    let r = ray(x, y);
-                    (r, f64::from(q_at(x, y).dot(r.as_vec3())))
+                    let r = grid.ray(x, y);
+                    (r, grid.inverse_depth(x, y))
                 });
                 if ceiling::mostly_in_front(q, pixels) {
                     continue;
@@ -1409,69 +1106,14 @@ fn reconstruct_with_up(
 
     // Framing changes planes, not masks: one owner raster serves both.
     let owner = owners(&kept, gw, gh);
-    onto_framing_planes(&mut kept, &owner, (gw, gh), &ray);
-    let hung = hung_on_a_wall(&kept, &owner, (gw, gh));
+    onto_framing_planes(&mut kept, &owner, (gw, gh), &k_grid);
+    let hung = class::hung_on_a_wall(&kept, &owner, (gw, gh));
     let mut planes: Vec<ReconstructedPlane> = Vec::new();
     // Ceilings (no class among the 11) serve the stitched depth only.
     let mut ceilings: Vec<(Raster<bool>, Vec3)> = Vec::new();
     for (k, hung) in kept.into_iter().zip(hung) {
-        let n = k.q.normalize_or_zero();
-        let dist = 1.0 / k.q.length().max(1e-9);
         let area_frac = k.area as f64 / n_grid as f64;
-        let class = match up_cam {
-            Some(up) if n.dot(up) > 25f64.to_radians().cos() => None, // above the camera: ceiling
-            Some(up) if n.dot(-up) > 25f64.to_radians().cos() => {
-                let height = camera_height.map_or(0.0, |h| h - dist);
-                Some(if height < FLOOR_HEIGHT_M {
-                    PlaneClass::Floor
-                } else if height < 0.35 {
-                    PlaneClass::Box
-                } else if height < 0.6 {
-                    if area_frac > 0.04 {
-                        PlaneClass::BedSofa
-                    } else {
-                        PlaneClass::Chair
-                    }
-                } else if height < 0.95 {
-                    PlaneClass::Table
-                } else {
-                    PlaneClass::Cabinet
-                })
-            }
-            Some(up) if n.dot(up).abs() < 25f64.to_radians().sin() => {
-                let bright = k.colour.x + k.colour.y + k.colour.z;
-                let (bw, bh) = (
-                    f64::from(k.bbox[2] - k.bbox[0]),
-                    f64::from(k.bbox[3] - k.bbox[1]),
-                );
-                Some(if area_frac > 0.06 && !hung {
-                    PlaneClass::Wall
-                } else if bright > 3.0 * 200.0 && saturation(k.colour) < WINDOW_MAX_SATURATION {
-                    PlaneClass::Window
-                } else if bright < 3.0 * 45.0 {
-                    PlaneClass::Monitor
-                } else if bh > 1.8 * bw && bh > 0.4 * f64::from(gh) {
-                    PlaneClass::Door
-                } else if let Some(class) = camera_height
-                    // A small upright plane that stands on the floor is furniture, not a picture
-                    // or window on a wall: 100-frame subsets of four 300-frame rooms, semantic
-                    // mAP 0.413 → 0.436 ("box & bin" AP 0.01–0.09 → 0.14–0.29 on seeds 3, 5, 7).
-                    .filter(|_| k.on_floor)
-                    .and_then(|h| furniture_face_class(&k, up, h, &ray))
-                {
-                    class
-                } else {
-                    PlaneClass::Picture
-                })
-            }
-            Some(_) => Some(PlaneClass::Box),
-            None => Some(if area_frac > 0.06 {
-                PlaneClass::Wall
-            } else {
-                PlaneClass::Picture
-            }),
-        };
-        let Some(class) = class else {
+        let Some(class) = class::plane_class(&k, hung, up_cam, camera_height, &grid) else {
             ceilings.push((k.mask, k.q.as_vec3()));
             continue;
         };
@@ -1502,26 +1144,6 @@ fn reconstruct_with_up(
         world_up,
         wall_axis: world_up.and_then(|u| manhattan.axis(u)),
     }
-}
-
-/// Whether each kept plane hangs on a wall: it adjoins a larger plane on nearly the same plane
-/// (normals within [`HUNG_MAX_ANGLE_DEG`], distances within [`HUNG_MAX_OFFSET`]), which it did not
-/// merge with for its colour. Pictures, doors and windows lie millimetres before their wall; a
-/// near door fills more of the view than a wall-sized share.
-fn hung_on_a_wall(kept: &[Kept], owner: &[usize], grid: (u32, u32)) -> Vec<bool> {
-    let cos_gate = HUNG_MAX_ANGLE_DEG.to_radians().cos();
-    let coplanar = |a: DVec3, b: DVec3| {
-        let (da, db) = (1.0 / a.length(), 1.0 / b.length());
-        a.normalize_or_zero().dot(b.normalize_or_zero()) > cos_gate
-            && (da - db).abs() < HUNG_MAX_OFFSET * da.max(db)
-    };
-    kept.iter()
-        .enumerate()
-        .map(|(i, k)| {
-            outline_owners(k, i, owner, grid)
-                .any(|j| j != usize::MAX && kept[j].area > k.area && coplanar(k.q, kept[j].q))
-        })
-        .collect()
 }
 
 /// The index of the kept plane over each grid pixel (`usize::MAX` where none), row-major.
@@ -1560,13 +1182,8 @@ fn outline_owners<'a>(
 /// 1 + [`FRAMED_MAX_BEHIND`]. A surface framed by a wall can lie behind it only through an
 /// opening: what the frame surrounds is a door, picture or window on it whose own plane is off.
 /// In traced frames seed 7's wooden door was pooled 14–66° off its wall, its median depth within
-/// 1–4 % of the wall's where the rule measured it.
-fn onto_framing_planes(
-    kept: &mut [Kept],
-    owner: &[usize],
-    grid: (u32, u32),
-    ray: &impl Fn(u32, u32) -> DVec3,
-) {
+/// 1–4 % of the wall's where the rule measured it. `k_grid` is the camera of the grid.
+fn onto_framing_planes(kept: &mut [Kept], owner: &[usize], grid: (u32, u32), k_grid: &Intrinsics) {
     let cos_gate = FRAMED_MAX_ANGLE_DEG.to_radians().cos();
     let frames: Vec<(usize, DVec3)> = kept
         .iter()
@@ -1596,7 +1213,7 @@ fn onto_framing_planes(
             let ratios: Vec<f64> = k
                 .pixels()
                 .filter_map(|(x, y)| {
-                    let r = ray(x, y);
+                    let r = k_grid.ray(f64::from(x), f64::from(y));
                     let (sk, sf) = (k.q.dot(r), frame.q.dot(r));
                     (sk > 0.0 && sf > 0.0).then_some(sf / sk)
                 })
@@ -1612,56 +1229,11 @@ fn onto_framing_planes(
     }
 }
 
-/// The saturation (HSV: (max − min) / max, 0 for black) of an RGB colour.
-fn saturation(rgb: DVec3) -> f64 {
-    let max = rgb.max_element();
-    if max > 0.0 {
-        (max - rgb.min_element()) / max
-    } else {
-        0.0
-    }
-}
-
 /// The angle of plane `q`'s normal out of the horizontal (0 for an upright plane, π/2 for a level
 /// one; `up` the world up in the same frame), `None` for a degenerate plane. Clamped: a plane
 /// snapped level has |n·up| a rounding error above 1.
 fn tilt(q: DVec3, up: DVec3) -> Option<f64> {
     q.try_normalize().map(|n| n.dot(up).abs().min(1.0).asin())
-}
-
-/// The class of a small upright plane `k` that stands on the floor, by its extent: the height of
-/// its top above the floor (95th percentile of its pixels' heights on the plane; the camera
-/// `camera_height` above the floor, `up` the camera-frame world up) and its width (5th to 95th
-/// percentile along the plane's horizontal). `None` where its pixels do not meet the plane.
-fn furniture_face_class(
-    k: &Kept,
-    up: DVec3,
-    camera_height: f64,
-    ray: &impl Fn(u32, u32) -> DVec3,
-) -> Option<PlaneClass> {
-    let along = up.cross(k.q).try_normalize()?;
-    let (mut heights, mut offsets): (Vec<f64>, Vec<f64>) = k
-        .points_on_plane(ray)
-        .map(|point| (camera_height + up.dot(point), along.dot(point)))
-        .unzip();
-    if heights.len() < FACE_MIN_FLOOR_CONTACTS {
-        return None;
-    }
-    let quantile = |v: &mut Vec<f64>, q: f64| {
-        let i = ((v.len() - 1) as f64 * q) as usize;
-        *v.select_nth_unstable_by(i, f64::total_cmp).1
-    };
-    let top = quantile(&mut heights, 0.95);
-    let width = quantile(&mut offsets, 0.95) - quantile(&mut offsets, 0.05);
-    Some(if top > FACE_WALL_TOP_M {
-        PlaneClass::Wall
-    } else if top < FACE_SOFA_TOP_M && width > FACE_SOFA_WIDTH_M {
-        PlaneClass::BedSofa
-    } else if top < FACE_LOW_TOP_M {
-        PlaneClass::Box
-    } else {
-        PlaneClass::Cabinet
-    })
 }
 
 /// The pieces of region `k` on either side of the vertical through `corner` (in the image of the
@@ -1766,14 +1338,11 @@ impl Kept {
             .filter(|&(x, y)| *self.mask.get(x, y))
     }
 
-    /// The camera-frame points where its pixels' rays (`ray` of a grid pixel) meet its plane,
+    /// The camera-frame points where its pixels' rays (of the grid camera `k_grid`) meet its plane,
     /// for the pixels whose ray meets it ahead.
-    fn points_on_plane<'a>(
-        &'a self,
-        ray: &'a impl Fn(u32, u32) -> DVec3,
-    ) -> impl Iterator<Item = DVec3> + 'a {
+    fn points_on_plane<'a>(&'a self, k_grid: &'a Intrinsics) -> impl Iterator<Item = DVec3> + 'a {
         self.pixels().filter_map(move |(x, y)| {
-            let r = ray(x, y);
+            let r = k_grid.ray(f64::from(x), f64::from(y));
             let s = self.q.dot(r);
             (s > 0.0).then(|| r / s)
         })
@@ -1796,40 +1365,6 @@ const SCORE_AREA_EXPONENT: f64 = 0.79;
 fn calibrated_score(area_frac: f64) -> f32 {
     let odds = (area_frac.max(0.0) / SCORE_HALF_AREA).powf(SCORE_AREA_EXPONENT);
     ((odds / (1.0 + odds)) as f32).clamp(0.05, 0.99)
-}
-
-/// Relative inverse-depth residuals of a region's pixels, the reliable ones (matched by texture of
-/// their own) kept apart.
-#[derive(Default)]
-struct Residuals {
-    all: Vec<f32>,
-    reliable: Vec<f32>,
-}
-
-impl Residuals {
-    fn push(&mut self, r: f32, reliable: bool) {
-        self.all.push(r);
-        if reliable {
-            self.reliable.push(r);
-        }
-    }
-
-    /// The median over the reliable pixels where there are at least [`MIN_RELIABLE`] and at least
-    /// `min_fraction` of all ([`ReconstructConfig::min_reliable_fraction`]); else over all. `None`
-    /// without any.
-    fn median(mut self, min_fraction: f32) -> Option<f32> {
-        let enough = (min_fraction * self.all.len() as f32).ceil() as usize;
-        let r = if self.reliable.len() >= MIN_RELIABLE.max(enough) {
-            &mut self.reliable
-        } else {
-            &mut self.all
-        };
-        if r.is_empty() {
-            return None;
-        }
-        let mid = r.len() / 2;
-        Some(*r.select_nth_unstable_by(mid, f32::total_cmp).1)
-    }
 }
 
 /// Mask NMS of the reference (§5.4): in score order, drop every mask whose overlap with a kept mask,
@@ -2571,11 +2106,17 @@ mod tests {
         let floor_q = DVec3::new(0.0, 1.0 / 1.5, 0.0);
         let floor = block(0..63, 30..48, floor_q);
         let error = |x: u32| [1.2, 1.0, 1.0 / 1.2][(x % 3) as usize];
-        let q_at = |x: u32, _y: u32| (floor_q * error(x)).as_vec3();
-        let ray = |x: u32, y: u32| k.ray(f64::from(x), f64::from(y));
-        let height = near_height(&floor, DVec3::new(0.0, -1.0, 0.0), &q_at, &ray, &|_, _| {
-            true
-        });
+        let mvs = MvsOutput {
+            frame_id: 0,
+            work_intrinsics: k,
+            planes_work: Raster::from_fn(64, 48, |x, _| (-floor_q * error(x)).as_vec3().to_array()),
+            confidence_work: Raster::filled(64, 48, 1.0),
+            matchability_work: Raster::filled(64, 48, 1.0),
+            depth: Raster::filled(64, 48, 1.5),
+            timings: Default::default(),
+        };
+        let grid = FrameGrid::new(k, (64, 48), &mvs, 0.2);
+        let height = near_height(&floor, DVec3::new(0.0, -1.0, 0.0), &grid);
         assert!(height.is_some_and(|h| (h - 1.5).abs() < 1e-6), "{height:?}");
     }
 
@@ -2847,7 +2388,6 @@ mod tests {
     #[test]
     fn a_face_standing_on_the_floor_is_classed_by_its_top_and_width() {
         let k_grid = floor_line_frame().intrinsics.downscaled(4);
-        let ray = |x: u32, y: u32| k_grid.ray(f64::from(x), f64::from(y));
         let up = DVec3::new(0.0, -1.0, 0.0);
         let face = |rows: std::ops::Range<u32>, cols: std::ops::Range<u32>| Kept {
             planar: true,
@@ -2861,7 +2401,7 @@ mod tests {
             colour: DVec3::splat(128.0),
             bbox: [cols.start, rows.start, cols.end, rows.end],
         };
-        let class = |k: &Kept| furniture_face_class(k, up, 1.5, &ray);
+        let class = |k: &Kept| class::furniture_face_class(k, up, 1.5, &k_grid);
         // Rows 34–38: top 0.45 m; columns 27–36: 0.9 m wide.
         assert_eq!(class(&face(34..39, 27..37)), Some(PlaneClass::Box));
         // The same top, 3.1 m wide.
@@ -2919,7 +2459,7 @@ mod tests {
         ];
         let owner = owners(&kept, 64, 48);
         assert_eq!(
-            hung_on_a_wall(&kept, &owner, (64, 48)),
+            class::hung_on_a_wall(&kept, &owner, (64, 48)),
             [false, true, false, false]
         );
     }
@@ -2958,7 +2498,7 @@ mod tests {
         let pooled: Vec<DVec3> = pieces.iter().map(|p| p.q).collect();
         let mut kept: Vec<Kept> = std::iter::once(wall).chain(pieces).collect();
         let owner = owners(&kept, 64, 48);
-        onto_framing_planes(&mut kept, &owner, (64, 48), &ray);
+        onto_framing_planes(&mut kept, &owner, (64, 48), &k_grid);
         assert_eq!(kept[0].q, fronto(4.0));
         let moved: Vec<bool> = kept[1..].iter().map(|k| k.q == fronto(4.0)).collect();
         assert_eq!(moved, [true, true, false, false, false, true, false]);
