@@ -8,7 +8,8 @@
 //! The ceiling is none of the paper's 11 classes, so it is not reported as a plane; it serves the
 //! stitched depth only.
 
-use super::contact;
+use super::grid::FrameGrid;
+use super::{Kept, LEVEL_DEG, contact};
 use crate::geometry::Intrinsics;
 use crate::raster::Raster;
 use glam::DVec3;
@@ -93,6 +94,80 @@ pub fn mostly_in_front(q: DVec3, pixels: impl Iterator<Item = (DVec3, f64)>) -> 
         in_front += usize::from(s.is_finite() && s > IN_FRONT_FACTOR * q.dot(ray));
     }
     in_front as f64 > IN_FRONT_FRACTION * n as f64
+}
+
+/// A region is taken for a ceiling only where this fraction of its pixels look above the horizon.
+const CEILING_MIN_UPWARD: f64 = 0.9;
+
+/// Places the ceilings among `kept`: a region above the horizon whose plane is neither upright nor
+/// level below the camera (a level one above, a slanted one, or none: plane MVS fails on a blank
+/// ceiling) and that adjoins upright planes takes the level plane at the height where it meets
+/// them, and is planar. Four
+/// 300-frame rooms, 100 frames each: stitched AbsRel on seeds 3 / 7 0.0660 / 0.0820 (level
+/// ceilings stitched as pooled) → 0.0581 / 0.0510, seeds 1 and 5 unchanged; mean plane AP
+/// 0.633 → 0.637 (slanted "box" ceilings no longer reported). Upright planar regions are left
+/// alone: a wall seen above a tall cabinet would meet the cabinet's top.
+/// `up` is the camera-frame world up, `camera_height` the camera's height above the floor where
+/// known.
+pub fn place_ceilings(kept: &mut [Kept], up: DVec3, camera_height: Option<f64>, grid: &FrameGrid) {
+    let upright_sin = contact::UPRIGHT_DEG.to_radians().sin();
+    let (gw, gh) = grid.size;
+    let mut walls = Raster::filled(gw, gh, 0u16);
+    let mut wall_q = Vec::new();
+    for k in kept.iter().filter(|k| {
+        k.planar
+            && k.q
+                .try_normalize()
+                .is_some_and(|n| n.dot(up).abs() < upright_sin)
+    }) {
+        let Ok(label) = u16::try_from(wall_q.len() + 1) else {
+            break;
+        };
+        wall_q.push(k.q);
+        for (w, m) in walls.as_mut_slice().iter_mut().zip(k.mask.as_slice()) {
+            if *m && *w == 0 {
+                *w = label;
+            }
+        }
+    }
+    let level_cos = LEVEL_DEG.to_radians().cos();
+    for k in kept.iter_mut() {
+        // Not upright and not level below the camera: a non-planar region, a level one above,
+        // or a slanted one (plane MVS failed on it).
+        let upright_or_below =
+            k.q.try_normalize()
+                .is_some_and(|n| n.dot(up).abs() < upright_sin || n.dot(-up) > level_cos);
+        if wall_q.is_empty() || (k.planar && upright_or_below) {
+            continue;
+        }
+        let (mut pixels, mut upward) = (0usize, 0usize);
+        for y in k.bbox[1]..k.bbox[3] {
+            for x in k.bbox[0]..k.bbox[2] {
+                if *k.mask.get(x, y) {
+                    pixels += 1;
+                    upward += usize::from(grid.ray(x, y).dot(up) > 0.0);
+                }
+            }
+        }
+        if (upward as f64) < CEILING_MIN_UPWARD * pixels as f64 {
+            continue;
+        }
+        let contacts = wall_contacts(&k.mask, k.bbox, &walls, &wall_q, &grid.k);
+        if let Some(q) = ceiling_on_wall_tops(up, &contacts, camera_height) {
+            // A near object above the horizon (a lamp globe) whose matched depth lies well
+            // in front of the ceiling is not the ceiling: the ceiling is what lies farthest
+            // along an upward ray.
+            let pixels = k.pixels().map(|(x, y)| {
+                let r = grid.ray(x, y);
+                (r, grid.inverse_depth(x, y))
+            });
+            if mostly_in_front(q, pixels) {
+                continue;
+            }
+            k.q = q;
+            k.planar = true;
+        }
+    }
 }
 
 #[cfg(test)]
