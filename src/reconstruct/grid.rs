@@ -37,33 +37,39 @@ impl<'a> FrameGrid<'a> {
     }
 
     /// The value of an MVS working-resolution raster at grid pixel (x, y).
+    #[inline]
     fn at<T: Copy>(&self, work: &Raster<T>, x: u32, y: u32) -> T {
         let ((mw, mh), (gw, gh)) = (work.size(), self.size);
         *work.get((x * mw / gw).min(mw - 1), (y * mh / gh).min(mh - 1))
     }
 
     /// The ray `K⁻¹ (x, y, 1)` of a grid pixel.
+    #[inline]
     pub fn ray(&self, x: u32, y: u32) -> DVec3 {
         self.k.ray(f64::from(x), f64::from(y))
     }
 
     /// The pixel's MVS plane as `q = −p` (`qᵀX = 1`).
+    #[inline]
     pub fn q(&self, x: u32, y: u32) -> Vec3 {
         -Vec3::from_array(self.at(&self.mvs.planes_work, x, y))
     }
 
     /// The pixel's MVS inverse depth along its ray, `qᵀr` (may be non-finite or ≤ 0).
+    #[inline]
     pub fn inverse_depth(&self, x: u32, y: u32) -> f64 {
         f64::from(self.q(x, y).dot(self.ray(x, y).as_vec3()))
     }
 
     /// Whether the pixel's own cost curve matched (it is not textureless).
+    #[inline]
     pub fn reliable(&self, x: u32, y: u32) -> bool {
         self.at(&self.mvs.matchability_work, x, y) >= self.min_matchability
     }
 
     /// Relative inverse-depth residual of the pixel's MVS depth to the plane `q`, where the plane
     /// lies in front of the camera there.
+    #[inline]
     pub fn residual(&self, q: DVec3, x: u32, y: u32) -> Option<f32> {
         relative_residual(q, self.ray(x, y), self.inverse_depth(x, y)).map(|r| r as f32)
     }
@@ -71,6 +77,7 @@ impl<'a> FrameGrid<'a> {
 
 /// Relative inverse-depth residual `|s − qᵀr| / qᵀr` of a pixel with ray `r` and inverse depth
 /// `s` to the plane `q`, where the plane lies in front of the camera there and `s` is finite.
+#[inline]
 pub fn relative_residual(q: DVec3, r: DVec3, s: f64) -> Option<f64> {
     let s_plane = q.dot(r);
     (s_plane > 0.0 && s.is_finite()).then(|| ((s - s_plane) / s_plane).abs())
