@@ -1,6 +1,7 @@
 //! Plane MVS speed: one 640×480 target with 2 sources (the real-time budget is 25 ms), the whole
 //! stage and the step breakdown, then the same target with 3 and 4 sources (the accuracy/speed
-//! curve: more sources are more accurate). Run with `cargo bench --bench mvs`.
+//! curve: more sources are more accurate), and with 3 sources and 16 plane priors. Run with
+//! `cargo bench --bench mvs`.
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use planemvs::dataset::FrameSource;
@@ -41,6 +42,29 @@ fn mvs(c: &mut Criterion) {
             b.iter(|| black_box(matcher.estimate(&frames[0], &some).expect("mvs")))
         });
     }
+    // With plane priors, as a stream gives them (the previous frame's planes; here 16 of the
+    // scene's own planes): each is one more aggregated hypothesis slice.
+    let priors: Vec<_> = seq
+        .world_planes()
+        .map(|planes| {
+            planes
+                .iter()
+                .filter_map(|g| g.world_plane())
+                .take(16)
+                .collect()
+        })
+        .unwrap_or_default();
+    assert_eq!(priors.len(), 16, "the bench scene has 16 planes");
+    let three: Vec<_> = frames[1..=3].iter().collect();
+    group.bench_function("640x480_3src_16priors", |b| {
+        b.iter(|| {
+            black_box(
+                matcher
+                    .estimate_with_priors(&frames[0], &three, &priors)
+                    .expect("mvs"),
+            )
+        })
+    });
     group.finish();
     // Step breakdown: mean over repeated runs.
     let runs = 20;

@@ -392,3 +392,78 @@ fn non_planar_clutter_is_mostly_not_claimed_by_planes() {
         100.0 * fraction
     );
 }
+
+/// The median relative depth error of `out` over the interior pixels of `frame` (the border
+/// columns see the scene in the source only partly).
+fn interior_median_error(out: &planemvs::mvs::MvsOutput, frame: &PosedFrame) -> f32 {
+    let gt = frame.depth.as_ref().unwrap();
+    let mut errs: Vec<f32> = Vec::new();
+    for y in 40..440 {
+        for x in 60..580 {
+            let (d, g) = (*out.depth.get(x, y), *gt.get(x, y));
+            errs.push(if d > 0.0 { (d - g).abs() / g } else { 1.0 });
+        }
+    }
+    errs.sort_by(f32::total_cmp);
+    errs[errs.len() / 2]
+}
+
+/// A plane prior is swept at its exact plane in the target's camera: with a fixed hypothesis set
+/// of one useless plane, a textured wall seen 30° off its normal (camera turned and moved off the
+/// world origin) is recovered only from its world plane given as a prior.
+#[test]
+fn a_plane_prior_is_swept_at_its_plane_in_the_target_camera() {
+    let rect = Rect {
+        corner: DVec3::new(2.5, -4.0, -3.0),
+        u: DVec3::Y,
+        v: DVec3::Z,
+        width: 8.0,
+        height: 6.0,
+    };
+    let texture = Texture::Grain {
+        colour: [0.5, 0.45, 0.4],
+        amplitude: 0.35,
+        scale: 0.03,
+        seed: 7,
+    };
+    let renderer = Renderer::new(single_face_scene(rect, texture));
+    let forward = DVec3::new(30f64.to_radians().cos(), 30f64.to_radians().sin(), 0.0);
+    let tgt = look_pose(DVec3::new(0.0, -1.0, 0.2), forward, 0.0);
+    let src = look_pose(DVec3::new(0.0, -0.9, 0.2), forward, 0.0);
+    let (ft, fs) = (
+        frame(&renderer, &k(), tgt, 0),
+        frame(&renderer, &k(), src, 1),
+    );
+    // One hypothesis, p = (−2, −2, −2), no fronto-parallel ones, and priors swept.
+    let config = MvsConfig {
+        plane_priors: 8,
+        hypotheses: planemvs::mvs::hypotheses::HypothesisConfig {
+            per_axis: 1,
+            ..Default::default()
+        },
+        fronto_hypotheses: 0,
+        ..MvsConfig::default()
+    };
+    let matcher = SweepMatcher::new(config).unwrap();
+    // The wall x = 2.5: n·X + offset = 0.
+    let wall = planemvs::geometry::WorldPlane::new(DVec3::X, -2.5).unwrap();
+    let without = interior_median_error(&matcher.estimate(&ft, &[&fs]).unwrap(), &ft);
+    let with = interior_median_error(
+        &matcher.estimate_with_priors(&ft, &[&fs], &[wall]).unwrap(),
+        &ft,
+    );
+    eprintln!("median relative depth error without the prior {without:.4}, with it {with:.4}");
+    assert!(with < 0.01, "with the prior: {with}");
+    assert!(without > 0.1, "without the prior: {without}");
+    // Priors are ignored when the setting is 0 (the default).
+    let off = SweepMatcher::new(MvsConfig {
+        plane_priors: 0,
+        ..config
+    })
+    .unwrap();
+    let ignored = interior_median_error(
+        &off.estimate_with_priors(&ft, &[&fs], &[wall]).unwrap(),
+        &ft,
+    );
+    assert!(ignored > 0.1, "priors off: {ignored}");
+}

@@ -356,6 +356,9 @@ pub fn evaluate(
     let mut by_class = LabelledShares::default();
     let mut has_class_gt = false;
     let total = targets.len();
+    // The world planes of the last reconstructed frame: the plane MVS priors of the next, as in
+    // the pipeline (`MvsConfig::plane_priors`).
+    let mut priors: Vec<crate::geometry::WorldPlane> = Vec::new();
     for (done, (ti, si)) in targets.iter().enumerate() {
         store.evict_before(*ti);
         let mut run = || -> Result<(Arc<PosedFrame>, crate::mvs::MvsOutput), String> {
@@ -367,7 +370,7 @@ pub fn evaluate(
                 .map_err(|e| e.to_string())?;
             let refs: Vec<&PosedFrame> = sources.iter().map(|s| s.as_ref()).collect();
             let out = matcher
-                .estimate(&target, &refs)
+                .estimate_with_priors(&target, &refs, &priors)
                 .map_err(|e| e.to_string())?;
             Ok((target, out))
         };
@@ -383,6 +386,9 @@ pub fn evaluate(
                     (det, rec)
                 });
                 if let Some((det, rec)) = &planes {
+                    if options.mvs.plane_priors > 0 {
+                        priors = rec.planes.iter().filter_map(|p| p.world).collect();
+                    }
                     if with_map {
                         let t1 = std::time::Instant::now();
                         let observations =

@@ -27,7 +27,7 @@ pub mod upsample;
 pub mod volume;
 
 use crate::frame::PosedFrame;
-use crate::geometry::{Intrinsics, Pose};
+use crate::geometry::{Intrinsics, Pose, WorldPlane};
 use crate::raster::{DepthMap, Raster};
 use cost::{InverseDepthLevels, SourceWarp};
 use features::{FeatureCache, FrameFeatures};
@@ -35,6 +35,7 @@ use glam::Vec3;
 use hypotheses::{Hypotheses, HypothesisConfig};
 use refine::RefineConfig;
 use serde::{Deserialize, Serialize};
+use std::borrow::Cow;
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
@@ -141,6 +142,18 @@ pub struct MvsConfig {
     pub upsample_sigma_r: f32,
     /// Frames whose features are cached. By default 32.
     pub feature_cache: usize,
+    /// Most plane priors swept per frame ([`Matcher::estimate_with_priors`]: world planes the
+    /// stream has reconstructed already, the previous frame's in `run`, `serve` and `eval`, each
+    /// one more slanted hypothesis at its exact plane in this camera); 0 (the default) ignores
+    /// them. A blank or receding wall gives every pixel a flat cost curve, and the coarse
+    /// hypothesis grid has no plane that gathers the evidence along its edges (corner, floor line,
+    /// pictures); its own plane from an earlier frame does. It trades the map for depth: at 32, on
+    /// four full 300-frame rooms (seeds 5 / 1 / 3 / 7) pixel AbsRel 0.0657 / 0.0717 / 0.1479 /
+    /// 0.1538 → 0.0517 / 0.0661 / 0.1390 / 0.1186 and stitched AbsRel 0.0209 / 0.0677 / 0.0481 /
+    /// 0.0306 → 0.0210 / 0.0630 / 0.0426 / 0.0302, plane AP up on all four, but map precision
+    /// 1.0 → 0.889 / 0.800 / 0.750 / 0.846: a plane seen wrong in one frame is matched again in
+    /// the next (`docs/MVS.md`). HoloLens sample (100 frames): pixel AbsRel 0.0924 → 0.0845.
+    pub plane_priors: usize,
 }
 
 impl Default for MvsConfig {
@@ -166,6 +179,7 @@ impl Default for MvsConfig {
             refine: RefineConfig::default(),
             upsample_sigma_r: 10.0,
             feature_cache: 32,
+            plane_priors: 0,
         }
     }
 }
@@ -211,6 +225,15 @@ impl MvsConfig {
             return bad(
                 "fine_aggregation_sigma_s",
                 format!("must be ≥ 0, got {}", self.fine_aggregation_sigma_s),
+            );
+        }
+        if self.plane_priors > MAX_PLANE_PRIORS {
+            return bad(
+                "plane_priors",
+                format!(
+                    "must be at most {MAX_PLANE_PRIORS}, got {}",
+                    self.plane_priors
+                ),
             );
         }
         if !(0.0..=1.0).contains(&self.fine_aggregation_weight) {
@@ -293,7 +316,22 @@ pub trait Matcher: Send + Sync {
     /// Per-pixel planes of `target` from `sources` (at least one, same image size).
     fn estimate(&self, target: &PosedFrame, sources: &[&PosedFrame])
     -> Result<MvsOutput, MvsError>;
+    /// [`Matcher::estimate`] with plane priors: world planes the stream has already reconstructed
+    /// (the previous frame's), which a backend may test as hypotheses. By default they are
+    /// ignored.
+    fn estimate_with_priors(
+        &self,
+        target: &PosedFrame,
+        sources: &[&PosedFrame],
+        priors: &[WorldPlane],
+    ) -> Result<MvsOutput, MvsError> {
+        let _ = priors;
+        self.estimate(target, sources)
+    }
 }
+
+/// Most plane priors a frame may sweep (each is one more aggregated volume slice).
+const MAX_PLANE_PRIORS: usize = 256;
 
 /// The training-free slanted plane sweep (the default backend).
 pub struct SweepMatcher {
@@ -331,6 +369,24 @@ impl SweepMatcher {
             cache: FeatureCache::new(config.feature_cache),
             spare_curves: Mutex::new(Vec::new()),
         })
+    }
+
+    /// The hypotheses of `target`: the fixed set, then the first `plane_priors` of `priors` in
+    /// the target's camera (`p = −q`, `qᵀX = 1`) where they are finite.
+    fn with_priors(&self, target: &PosedFrame, priors: &[WorldPlane]) -> Cow<'_, [Vec3]> {
+        if priors.is_empty() || self.config.plane_priors == 0 {
+            return Cow::Borrowed(&self.hypotheses);
+        }
+        let mut all = self.hypotheses.clone();
+        all.extend(
+            priors
+                .iter()
+                .take(self.config.plane_priors)
+                .filter_map(|w| w.to_cam(&target.world_from_cam))
+                .map(|c| c.p.as_vec3())
+                .filter(|p| p.is_finite()),
+        );
+        Cow::Owned(all)
     }
 
     /// A spare curve buffer, or a new empty one.
@@ -380,6 +436,15 @@ impl Matcher for SweepMatcher {
         &self,
         target: &PosedFrame,
         sources: &[&PosedFrame],
+    ) -> Result<MvsOutput, MvsError> {
+        self.estimate_with_priors(target, sources, &[])
+    }
+
+    fn estimate_with_priors(
+        &self,
+        target: &PosedFrame,
+        sources: &[&PosedFrame],
+        priors: &[WorldPlane],
     ) -> Result<MvsOutput, MvsError> {
         let cfg = &self.config;
         let start = Instant::now();
@@ -460,10 +525,11 @@ impl Matcher for SweepMatcher {
             coarse: &weights,
             fine: fine.as_ref().map(|f| (f, cfg.fine_aggregation_weight)),
         };
+        let hypotheses = self.with_priors(target, priors);
         let sa = volume::plane_soft_argmax(
             &pooled,
             &rays_vol,
-            &self.hypotheses,
+            &hypotheses,
             &aggregation,
             cfg.temperature,
         );

@@ -28,6 +28,7 @@ pub mod stats;
 use crate::detect::{Detections, Detector, RegionConfig, RegionDetector};
 use crate::frame::PosedFrame;
 use crate::fusion::{FusionConfig, MapEvent, ObserveConfig, PlaneMap, PlaneSnapshot};
+use crate::geometry::WorldPlane;
 use crate::mvs::{Matcher, MvsConfig, MvsOutput, SweepMatcher};
 use crate::reconstruct::{ReconstructConfig, Reconstruction, Reconstructor};
 use crate::select::{KeyframeBuffer, SelectConfig};
@@ -384,8 +385,15 @@ impl Pipeline {
             }
         })?);
 
+        // The world planes of the last reconstructed frame, which plane MVS sweeps as priors
+        // (`MvsConfig::plane_priors`): written by reconstruction, read by plane MVS when it starts
+        // a frame.
+        let priors: Arc<std::sync::Mutex<Vec<WorldPlane>>> = Arc::default();
+        let max_priors = config.mvs.plane_priors;
+
         // --- plane MVS (and the hand-off to detection) ---
         let c = Arc::clone(&counters);
+        let priors_for_mvs = Arc::clone(&priors);
         let (detect_tx, detect_rx) = bounded::<Arc<PosedFrame>>(q);
         let (mvs_tx, mvs_rx) = bounded::<Reconstructed>(q);
         handles.push(spawn("mvs", move || {
@@ -402,16 +410,18 @@ impl Pipeline {
                 let mut trace = job.trace;
                 trace.mvs_start = Some(Instant::now());
                 let refs: Vec<&PosedFrame> = job.sources.iter().map(|s| s.as_ref()).collect();
-                let (mvs, mvs_error) = match matcher.estimate(&job.frame, &refs) {
-                    Ok(out) => {
-                        c.processed.fetch_add(1, Ordering::Relaxed);
-                        (Some(out), None)
-                    }
-                    Err(e) => {
-                        c.mvs_failed.fetch_add(1, Ordering::Relaxed);
-                        (None, Some(e.to_string()))
-                    }
-                };
+                let latest = priors_for_mvs.lock().map(|p| p.clone()).unwrap_or_default();
+                let (mvs, mvs_error) =
+                    match matcher.estimate_with_priors(&job.frame, &refs, &latest) {
+                        Ok(out) => {
+                            c.processed.fetch_add(1, Ordering::Relaxed);
+                            (Some(out), None)
+                        }
+                        Err(e) => {
+                            c.mvs_failed.fetch_add(1, Ordering::Relaxed);
+                            (None, Some(e.to_string()))
+                        }
+                    };
                 trace.mvs_end = Some(Instant::now());
                 let out = Reconstructed {
                     frame: job.frame,
@@ -469,7 +479,13 @@ impl Pipeline {
                     None
                 };
                 if let (Some(mvs), Some(det)) = (&item.mvs, &det) {
-                    item.reconstruction = Some(reconstructor.reconstruct(&item.frame, det, mvs));
+                    let rec = reconstructor.reconstruct(&item.frame, det, mvs);
+                    if max_priors > 0
+                        && let Ok(mut p) = priors.lock()
+                    {
+                        *p = rec.planes.iter().filter_map(|p| p.world).collect();
+                    }
+                    item.reconstruction = Some(rec);
                     item.trace.reconstruct_end = Some(Instant::now());
                 }
                 item.detections = det;
