@@ -34,9 +34,8 @@ fn k() -> Intrinsics {
     Intrinsics::new(577.0, 577.0, 319.5, 239.5, 640, 480).unwrap()
 }
 
-#[test]
-fn textured_fronto_parallel_plane_is_recovered_within_one_percent() {
-    // A poster wall 2.5 m in front of a camera looking along world +x; the source is 0.1 m to the side.
+/// A grain-textured poster wall, the plane x = 2.5 (8 × 6 m about the x axis).
+fn poster_wall() -> Renderer {
     let rect = Rect {
         corner: DVec3::new(2.5, -4.0, -3.0),
         u: DVec3::Y,
@@ -50,7 +49,34 @@ fn textured_fronto_parallel_plane_is_recovered_within_one_percent() {
         scale: 0.03,
         seed: 7,
     };
-    let renderer = Renderer::new(single_face_scene(rect, texture));
+    Renderer::new(single_face_scene(rect, texture))
+}
+
+/// The relative depth errors of `out` over the interior pixels of `frame`, ascending (the border
+/// columns see the scene in the source only partly; no depth counts as an error of 1).
+fn interior_errors(out: &planemvs::mvs::MvsOutput, frame: &PosedFrame) -> Vec<f32> {
+    let gt = frame.depth.as_ref().unwrap();
+    let mut errs: Vec<f32> = Vec::new();
+    for y in 40..440 {
+        for x in 60..580 {
+            let (d, g) = (*out.depth.get(x, y), *gt.get(x, y));
+            errs.push(if d > 0.0 { (d - g).abs() / g } else { 1.0 });
+        }
+    }
+    errs.sort_by(f32::total_cmp);
+    errs
+}
+
+/// The median of [`interior_errors`].
+fn median_of(out: &planemvs::mvs::MvsOutput, frame: &PosedFrame) -> f32 {
+    let errs = interior_errors(out, frame);
+    errs[errs.len() / 2]
+}
+
+#[test]
+fn textured_fronto_parallel_plane_is_recovered_within_one_percent() {
+    // A poster wall 2.5 m in front of a camera looking along world +x; the source is 0.1 m to the side.
+    let renderer = poster_wall();
     let tgt = look_pose(DVec3::ZERO, DVec3::X, 0.0);
     let src = look_pose(DVec3::new(0.0, 0.1, 0.0), DVec3::X, 0.0);
     let (ft, fs) = (
@@ -59,16 +85,7 @@ fn textured_fronto_parallel_plane_is_recovered_within_one_percent() {
     );
     let matcher = SweepMatcher::new(MvsConfig::default()).unwrap();
     let out = matcher.estimate(&ft, &[&fs]).unwrap();
-    let gt = ft.depth.as_ref().unwrap();
-    let mut errs: Vec<f32> = Vec::new();
-    // Interior pixels (the border columns see the plane in the source only partly).
-    for y in 40..440 {
-        for x in 60..580 {
-            let (d, g) = (*out.depth.get(x, y), *gt.get(x, y));
-            errs.push(if d > 0.0 { (d - g).abs() / g } else { 1.0 });
-        }
-    }
-    errs.sort_by(f32::total_cmp);
+    let errs = interior_errors(&out, &ft);
     let median = errs[errs.len() / 2];
     let p90 = errs[errs.len() * 9 / 10];
     eprintln!("fronto: median rel err {median:.4}, p90 {p90:.4}");
@@ -393,40 +410,12 @@ fn non_planar_clutter_is_mostly_not_claimed_by_planes() {
     );
 }
 
-/// The median relative depth error of `out` over the interior pixels of `frame` (the border
-/// columns see the scene in the source only partly).
-fn interior_median_error(out: &planemvs::mvs::MvsOutput, frame: &PosedFrame) -> f32 {
-    let gt = frame.depth.as_ref().unwrap();
-    let mut errs: Vec<f32> = Vec::new();
-    for y in 40..440 {
-        for x in 60..580 {
-            let (d, g) = (*out.depth.get(x, y), *gt.get(x, y));
-            errs.push(if d > 0.0 { (d - g).abs() / g } else { 1.0 });
-        }
-    }
-    errs.sort_by(f32::total_cmp);
-    errs[errs.len() / 2]
-}
-
 /// A plane prior is swept at its exact plane in the target's camera: with a fixed hypothesis set
 /// of one useless plane, a textured wall seen 30° off its normal (camera turned and moved off the
 /// world origin) is recovered only from its world plane given as a prior.
 #[test]
 fn a_plane_prior_is_swept_at_its_plane_in_the_target_camera() {
-    let rect = Rect {
-        corner: DVec3::new(2.5, -4.0, -3.0),
-        u: DVec3::Y,
-        v: DVec3::Z,
-        width: 8.0,
-        height: 6.0,
-    };
-    let texture = Texture::Grain {
-        colour: [0.5, 0.45, 0.4],
-        amplitude: 0.35,
-        scale: 0.03,
-        seed: 7,
-    };
-    let renderer = Renderer::new(single_face_scene(rect, texture));
+    let renderer = poster_wall();
     let forward = DVec3::new(30f64.to_radians().cos(), 30f64.to_radians().sin(), 0.0);
     let tgt = look_pose(DVec3::new(0.0, -1.0, 0.2), forward, 0.0);
     let src = look_pose(DVec3::new(0.0, -0.9, 0.2), forward, 0.0);
@@ -447,8 +436,8 @@ fn a_plane_prior_is_swept_at_its_plane_in_the_target_camera() {
     let matcher = SweepMatcher::new(config).unwrap();
     // The wall x = 2.5: n·X + offset = 0.
     let wall = planemvs::geometry::WorldPlane::new(DVec3::X, -2.5).unwrap();
-    let without = interior_median_error(&matcher.estimate(&ft, &[&fs]).unwrap(), &ft);
-    let with = interior_median_error(
+    let without = median_of(&matcher.estimate(&ft, &[&fs]).unwrap(), &ft);
+    let with = median_of(
         &matcher.estimate_with_priors(&ft, &[&fs], &[wall]).unwrap(),
         &ft,
     );
@@ -461,7 +450,7 @@ fn a_plane_prior_is_swept_at_its_plane_in_the_target_camera() {
         ..config
     })
     .unwrap();
-    let ignored = interior_median_error(
+    let ignored = median_of(
         &off.estimate_with_priors(&ft, &[&fs], &[wall]).unwrap(),
         &ft,
     );

@@ -387,7 +387,7 @@ pub fn evaluate(
                 });
                 if let Some((det, rec)) = &planes {
                     if options.mvs.plane_priors > 0 {
-                        priors = rec.planes.iter().filter_map(|p| p.world).collect();
+                        priors = rec.world_planes();
                     }
                     if with_map {
                         let t1 = std::time::Instant::now();

@@ -410,7 +410,11 @@ impl Pipeline {
                 let mut trace = job.trace;
                 trace.mvs_start = Some(Instant::now());
                 let refs: Vec<&PosedFrame> = job.sources.iter().map(|s| s.as_ref()).collect();
-                let latest = priors_for_mvs.lock().map(|p| p.clone()).unwrap_or_default();
+                let latest = if max_priors > 0 {
+                    priors_for_mvs.lock().map(|p| p.clone()).unwrap_or_default()
+                } else {
+                    Vec::new()
+                };
                 let (mvs, mvs_error) =
                     match matcher.estimate_with_priors(&job.frame, &refs, &latest) {
                         Ok(out) => {
@@ -483,7 +487,7 @@ impl Pipeline {
                     if max_priors > 0
                         && let Ok(mut p) = priors.lock()
                     {
-                        *p = rec.planes.iter().filter_map(|p| p.world).collect();
+                        *p = rec.world_planes();
                     }
                     item.reconstruction = Some(rec);
                     item.trace.reconstruct_end = Some(Instant::now());

@@ -102,13 +102,11 @@ const CEILING_MIN_UPWARD: f64 = 0.9;
 /// Places the ceilings among `kept`: a region above the horizon whose plane is neither upright nor
 /// level below the camera (a level one above, a slanted one, or none: plane MVS fails on a blank
 /// ceiling) and that adjoins upright planes takes the level plane at the height where it meets
-/// them, and is planar. Four
-/// 300-frame rooms, 100 frames each: stitched AbsRel on seeds 3 / 7 0.0660 / 0.0820 (level
-/// ceilings stitched as pooled) → 0.0581 / 0.0510, seeds 1 and 5 unchanged; mean plane AP
-/// 0.633 → 0.637 (slanted "box" ceilings no longer reported). Upright planar regions are left
-/// alone: a wall seen above a tall cabinet would meet the cabinet's top.
-/// `up` is the camera-frame world up, `camera_height` the camera's height above the floor where
-/// known.
+/// them, and is planar (`up` the camera-frame world up, `camera_height` the camera's height above
+/// the floor where known). Four 300-frame rooms, 100 frames each: stitched AbsRel on seeds 3 / 7
+/// 0.0660 / 0.0820 (level ceilings stitched as pooled) → 0.0581 / 0.0510, seeds 1 and 5
+/// unchanged; mean plane AP 0.633 → 0.637 (slanted "box" ceilings no longer reported). Upright
+/// planar regions are left alone: a wall seen above a tall cabinet would meet the cabinet's top.
 pub fn place_ceilings(kept: &mut [Kept], up: DVec3, camera_height: Option<f64>, grid: &FrameGrid) {
     let upright_sin = contact::UPRIGHT_DEG.to_radians().sin();
     let (gw, gh) = grid.size;
@@ -141,13 +139,9 @@ pub fn place_ceilings(kept: &mut [Kept], up: DVec3, camera_height: Option<f64>, 
             continue;
         }
         let (mut pixels, mut upward) = (0usize, 0usize);
-        for y in k.bbox[1]..k.bbox[3] {
-            for x in k.bbox[0]..k.bbox[2] {
-                if *k.mask.get(x, y) {
-                    pixels += 1;
-                    upward += usize::from(grid.ray(x, y).dot(up) > 0.0);
-                }
-            }
+        for (x, y) in k.pixels() {
+            pixels += 1;
+            upward += usize::from(grid.ray(x, y).dot(up) > 0.0);
         }
         if (upward as f64) < CEILING_MIN_UPWARD * pixels as f64 {
             continue;

@@ -60,10 +60,10 @@ const TURNED_MAX_DEG: f64 = 45.0;
 const UPRIGHT_MIN_HEIGHT_M: f64 = 0.05;
 
 /// The distance of plane `q` where it is level below the camera (its normal, pointing from the
-/// camera towards the plane, within 25° of down; `up` the camera-frame world up).
+/// camera towards the plane, within [`LEVEL_DEG`] of down; `up` the camera-frame world up).
 pub fn horizontal_below(q: DVec3, up: DVec3) -> Option<f64> {
     let n = q.try_normalize()?;
-    (n.dot(-up) > 25f64.to_radians().cos()).then(|| 1.0 / q.length())
+    (n.dot(-up) > LEVEL_DEG.to_radians().cos()).then(|| 1.0 / q.length())
 }
 
 /// The camera's height above the floor in one frame.
@@ -167,7 +167,6 @@ pub fn settle_on_floor(
     } = *scene;
     let floor_q = -up / floor_h;
     let manhattan_snap = f64::from(config.manhattan_snap_deg).to_radians();
-    let k_grid = grid.k;
     // The median residual of a region's pixels to the stream's floor, where nearly every
     // pixel's ray meets the floor ahead (a wall reaching above the horizon has no floor
     // residual).
@@ -297,7 +296,7 @@ pub fn settle_on_floor(
             let points: Vec<DVec3> = wall.points.iter().map(|&i| contacts[i]).collect();
             settle_on_line(wall.plane, &points, piece, bbox, max_residual)
         };
-        split_at_corner(k, &corner, &k_grid, up, min_area, settle)
+        split_at_corner(k, &corner, &grid.k, up, min_area, settle)
     };
     let mut corner_pieces: Vec<Kept> = Vec::new();
     for k in kept.iter_mut() {
@@ -312,10 +311,10 @@ pub fn settle_on_floor(
         // Standing on the floor counts the floor seen beside a region too; its floor line
         // comes only from where the floor lies below it (`contact::floor_contacts_below`).
         k.on_floor = floor_of_stream
-            && contact::floor_contacts(&k.mask, k.bbox, &floor_mask, &k_grid, floor_q).len()
+            && contact::floor_contacts(&k.mask, k.bbox, &floor_mask, &grid.k, floor_q).len()
                 >= FACE_MIN_FLOOR_CONTACTS;
         let contacts =
-            contact::floor_contacts_below(&k.mask, k.bbox, &floor_mask, &k_grid, floor_q, up);
+            contact::floor_contacts_below(&k.mask, k.bbox, &floor_mask, &grid.k, floor_q, up);
         // The upright plane of the line the region stands on, held to the wall directions
         // where near, with whether it was held, its line's normal and its pixels' median
         // residual to it; `None` where their MVS depth disagrees even roughly (an occlusion
@@ -414,7 +413,7 @@ pub fn settle_on_floor(
         .iter_mut()
         .filter(|k| floor_of_stream && k.planar && upright(k.q))
     {
-        let heights = k.points_on_plane(&k_grid).map(|p| up.dot(p) + floor_h);
+        let heights = k.points_on_plane(&grid.k).map(|p| up.dot(p) + floor_h);
         if median(heights.collect()).is_none_or(|h| h < UPRIGHT_MIN_HEIGHT_M) {
             k.planar = false;
         }

@@ -209,6 +209,14 @@ pub struct Reconstruction {
     pub wall_axis: Option<DVec3>,
 }
 
+impl Reconstruction {
+    /// The world planes of its planes (where the frame's pose gave one): the plane MVS priors of
+    /// a later frame (`MvsConfig::plane_priors`).
+    pub fn world_planes(&self) -> Vec<WorldPlane> {
+        self.planes.iter().filter_map(|p| p.world).collect()
+    }
+}
+
 /// Normal equations `Σ w r rᵀ q = Σ w s r` of the weighted least-squares plane `qᵀr = s` through
 /// pixels' rays `r` and inverse depths `s` (mergeable by addition).
 #[derive(Debug, Clone, Copy)]
@@ -468,9 +476,12 @@ fn reconstruct_with_up(
         manhattan,
     } = stream;
     let (gw, gh) = det.labels.size();
-    let k_grid = frame.intrinsics.downscaled(det.scale);
-    let n_grid = (gw * gh) as usize;
-    let grid = FrameGrid::new(k_grid, (gw, gh), mvs, config.min_matchability);
+    let grid = FrameGrid::new(
+        frame.intrinsics.downscaled(det.scale),
+        (gw, gh),
+        mvs,
+        config.min_matchability,
+    );
 
     // --- Regions on two planes (faces of one colour) are cut where the planes meet ---
     let pose = frame.world_from_cam;
@@ -654,7 +665,7 @@ fn reconstruct_with_up(
             }
         }
         let area = mask.as_slice().iter().filter(|m| **m).count();
-        if (area as f32) < config.min_area * n_grid as f32 || residuals.all.len() < area / 2 {
+        if (area as f32) < config.min_area * grid.len() as f32 || residuals.all.len() < area / 2 {
             continue;
         }
         let Some(residual) =
@@ -716,7 +727,7 @@ fn reconstruct_with_up(
     // normal would only vote for the direction it was held to.
     if let (Some(up), Some(up_c)) = (world_up, up_cam) {
         for k in &kept {
-            let area_frac = k.area as f64 / n_grid as f64;
+            let area_frac = k.area as f64 / grid.len() as f64;
             if let Some(n) = k.contact_normal
                 && area_frac >= MANHATTAN_VOTE_AREA
             {
@@ -731,13 +742,13 @@ fn reconstruct_with_up(
     // --- Framing, class and score per plane (`class`), mask NMS, stitched depth ---
     // Framing changes planes, not masks: one owner raster serves both.
     let owner = owners(&kept, gw, gh);
-    onto_framing_planes(&mut kept, &owner, (gw, gh), &k_grid);
+    onto_framing_planes(&mut kept, &owner, (gw, gh), &grid.k);
     let hung = class::hung_on_a_wall(&kept, &owner, (gw, gh));
     let mut planes: Vec<ReconstructedPlane> = Vec::new();
     // Ceilings (no class among the 11) serve the stitched depth only.
     let mut ceilings: Vec<(Raster<bool>, Vec3)> = Vec::new();
     for (k, hung) in kept.into_iter().zip(hung) {
-        let area_frac = k.area as f64 / n_grid as f64;
+        let area_frac = k.area as f64 / grid.len() as f64;
         let Some(class) = class::plane_class(&k, hung, up_cam, camera_height, &grid) else {
             ceilings.push((k.mask, k.q.as_vec3()));
             continue;
