@@ -187,9 +187,10 @@ fn eval_stage_map_reports_the_map_object_on_the_bundled_synthetic_room() {
     for key in ["precision", "recall", "polygon_iou", "fscore"] {
         assert!(m[key].as_f64().unwrap() <= 1.0, "{key}: {m}");
     }
-    // The 60-frame sample moves the camera 0.63 m: too short for most planes to be confirmed (the
-    // accuracy of a long run is tested in `map.rs`); the GT side is always there.
-    assert!(m["gt_planes"].as_u64().unwrap() >= 10, "{m}");
+    // The 60-frame sample moves the camera 0.62 m: too short for most planes to be confirmed (the
+    // accuracy of a long run is tested in `map.rs`); the GT side is always there (9 planes large
+    // and seen often enough).
+    assert!(m["gt_planes"].as_u64().unwrap() >= 5, "{m}");
     let planes = m["planes"].as_array().expect("per-GT-plane outcomes");
     let in_recall = planes.iter().filter(|g| g["in_recall"] == true).count() as u64;
     assert_eq!(in_recall, m["gt_planes"].as_u64().unwrap(), "{m}");

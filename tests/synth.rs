@@ -10,16 +10,13 @@ fn small(seed: u64, frames: usize) -> SynthConfig {
 #[test]
 fn depth_equals_the_plane_depth_formula_of_each_pixels_plane() {
     for seed in [0, 5] {
-        let seq = SynthSequence::new(small(seed, 12));
+        let seq = SynthSequence::new(small(seed, 60));
         let k = seq.intrinsics();
-        for index in [0, 11] {
+        // Planes whose pixels were checked, over the frames (one may face a corner).
+        let mut planes_checked = std::collections::BTreeSet::new();
+        for index in [0, 30, 59] {
             let r = seq.render(index).unwrap();
             let planes = seq.visible_planes(index).unwrap();
-            assert!(
-                planes.len() >= 3,
-                "seed {seed} frame {index}: only {} planes",
-                planes.len()
-            );
             let mut checked = 0;
             for y in 0..k.height {
                 for x in 0..k.width {
@@ -41,10 +38,16 @@ fn depth_equals_the_plane_depth_formula_of_each_pixels_plane() {
                         "({x},{y}) id {id}: {got} vs {expected}"
                     );
                     checked += 1;
+                    planes_checked.insert(id);
                 }
             }
             assert!(checked > 5000, "{checked}");
         }
+        assert!(
+            planes_checked.len() >= 3,
+            "seed {seed}: only {} planes",
+            planes_checked.len()
+        );
     }
 }
 

@@ -9,6 +9,8 @@ use glam::{DMat3, DVec3};
 
 /// Clearance kept between the camera path and walls or furniture, metres.
 const CLEARANCE_M: f64 = 0.45;
+/// Spacing of the clearance checks along a leg between waypoints, metres.
+const CLEARANCE_STEP_M: f64 = 0.05;
 
 fn catmull_rom(p0: DVec3, p1: DVec3, p2: DVec3, p3: DVec3, t: f64) -> DVec3 {
     let t2 = t * t;
@@ -110,6 +112,12 @@ pub fn trajectory(scene: &Scene, seed: u64, frames: usize, rate_hz: f64) -> Vec<
             if !(0.7..=2.5).contains(&d) && tries < 4000 {
                 continue;
             }
+            // The walker keeps the clearance between waypoints too, not only at them: seed 1's
+            // first leg had passed a lamp globe 0.17 m from the camera.
+            let steps = (d / CLEARANCE_STEP_M).ceil() as usize;
+            if tries < 4000 && !(1..steps).all(|k| free(last.lerp(p, k as f64 / steps as f64))) {
+                continue;
+            }
             total += d;
         }
         waypoints.push(p);
@@ -202,5 +210,35 @@ mod tests {
         assert!((p.rotation.x_axis - DVec3::new(0.0, -1.0, 0.0)).length() < 1e-12);
         assert!((p.rotation.y_axis - DVec3::new(0.0, 0.0, -1.0)).length() < 1e-12);
         assert!(p.validate().is_ok());
+    }
+
+    /// Horizontal distance from a floor point to a footprint (0 inside it).
+    fn distance_to(f: &super::super::scene::Footprint, x: f64, y: f64) -> f64 {
+        let dx = (f.min[0] - x).max(x - f.max[0]).max(0.0);
+        let dy = (f.min[1] - y).max(y - f.max[1]).max(0.0);
+        dx.hypot(dy)
+    }
+
+    #[test]
+    fn the_walk_keeps_its_clearance_between_waypoints_too() {
+        // Seed 1's first leg had passed a lamp 0.17 m from the camera when only the waypoints
+        // were checked. The spline between the checked chords and the hand shake may cut a little
+        // closer than the chords: measured 2026-12-24 over these seeds, nearest 0.43 m (seed 0;
+        // 0.14 m without the check along the legs).
+        for seed in [0, 1, 2, 3, 5, 7] {
+            let scene = super::super::scene::generate(seed);
+            let poses = trajectory(&scene, seed, 300, 30.0);
+            let nearest = poses
+                .iter()
+                .flat_map(|p| {
+                    let t = p.translation;
+                    scene
+                        .footprints
+                        .iter()
+                        .map(move |f| distance_to(f, t.x, t.y))
+                })
+                .fold(f64::INFINITY, f64::min);
+            assert!(nearest > 0.3, "seed {seed}: {nearest:.2} m");
+        }
     }
 }
