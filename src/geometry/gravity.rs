@@ -7,6 +7,15 @@
 //! [`AXIS_SNAP_DEG`] of a world axis is taken to be that axis exactly; otherwise the mean itself is
 //! used. Measured: on the HoloLens sample the mean camera up is 20° from +y (the wearer looks down;
 //! single frames 5–35° off), on the synthetic rooms within 5° of +z (single frames up to 22° off).
+//!
+//! A stream that looks down for a while (`synth_room1`: 40° for its first second, a mean 30.4° off
+//! +z over its 60 frames) pulls the mean beyond the snap, and the mean itself, 40° off, was taken
+//! for up. People pitch a camera far more than they roll it, though, so its right axis (`x`) stays
+//! nearly level whatever the pitch: a world axis within [`ROLL_AXIS_DEG`] of every camera's
+//! horizontal plane (the mean of `|axis · x|`) that is also within [`ROLL_SNAP_DEG`] of the mean up
+//! is taken instead. The same assumption as the snap, a gravity-aligned world, reaches further: a
+//! world frame truly tilted by 30–50° (one camera's frame, say) whose cameras barely turn would be
+//! snapped to the wrong axis (`ReconstructConfig::world_up` gives the up where the data knows it).
 
 use super::Pose;
 use glam::DVec3;
@@ -16,11 +25,18 @@ pub const AXIS_SNAP_DEG: f64 = 30.0;
 /// Below this length of the mean of unit up vectors the cameras disagree too much (rolled, upside
 /// down) for the mean to mean anything.
 const MIN_AGREEMENT: f64 = 0.5;
+/// Beyond [`AXIS_SNAP_DEG`], a world axis whose mean angle to the cameras' right axes is within this
+/// many degrees of 90° (little roll about it) …
+pub const ROLL_AXIS_DEG: f64 = 8.0;
+/// … and within this many degrees of the mean camera up is the up.
+pub const ROLL_SNAP_DEG: f64 = 50.0;
 
 /// Running estimate of the world's up direction from the poses of a stream.
 #[derive(Debug, Clone, Default)]
 pub struct UpEstimator {
     sum: DVec3,
+    /// Per world axis (x, y, z): the sum of `|axis · right|` over the cameras' unit right axes.
+    roll_sum: DVec3,
     frames: usize,
 }
 
@@ -33,8 +49,10 @@ impl UpEstimator {
     /// Adds one camera pose; non-finite poses are ignored.
     pub fn observe(&mut self, world_from_cam: &Pose) {
         let up = -world_from_cam.rotation.y_axis;
-        if let Some(up) = up.try_normalize() {
+        let right = world_from_cam.rotation.x_axis;
+        if let (Some(up), Some(right)) = (up.try_normalize(), right.try_normalize()) {
             self.sum += up;
+            self.roll_sum += right.abs();
             self.frames += 1;
         }
     }
@@ -44,8 +62,9 @@ impl UpEstimator {
         self.frames
     }
 
-    /// The estimated world up (unit), snapped to a world axis when within [`AXIS_SNAP_DEG`]; `None`
-    /// before any frame or when the cameras' up vectors disagree.
+    /// The estimated world up (unit), snapped to a world axis when within [`AXIS_SNAP_DEG`], or when
+    /// within [`ROLL_SNAP_DEG`] and the cameras' right axes stay level on it (see the module docs);
+    /// `None` before any frame or when the cameras' up vectors disagree.
     pub fn up(&self) -> Option<DVec3> {
         if self.frames == 0 {
             return None;
@@ -59,11 +78,17 @@ impl UpEstimator {
             .into_iter()
             .map(|a| a * mean.dot(a).signum())
             .max_by(|a, b| a.dot(mean).total_cmp(&b.dot(mean)))?;
-        Some(if axis.dot(mean) >= AXIS_SNAP_DEG.to_radians().cos() {
-            axis
-        } else {
-            mean
-        })
+        if axis.dot(mean) >= AXIS_SNAP_DEG.to_radians().cos() {
+            return Some(axis);
+        }
+        let level_right = self.roll_sum / self.frames as f64;
+        let roll_held = [DVec3::X, DVec3::Y, DVec3::Z]
+            .into_iter()
+            .filter(|a| a.dot(level_right) <= ROLL_AXIS_DEG.to_radians().sin())
+            .map(|a| a * mean.dot(a).signum())
+            .max_by(|a, b| a.dot(mean).total_cmp(&b.dot(mean)))
+            .filter(|a| a.dot(mean) >= ROLL_SNAP_DEG.to_radians().cos());
+        Some(roll_held.unwrap_or(mean))
     }
 }
 
@@ -126,6 +151,27 @@ mod tests {
         });
         let up = e.up().unwrap();
         assert!((up - tilt * DVec3::Z).length() < 1e-9, "{up:?}");
+    }
+
+    #[test]
+    fn cameras_looking_down_beyond_the_snap_keep_the_axis_their_right_axes_stay_level_on() {
+        // 40° down, yawing a little (`synth_room1`'s first second): the mean up is 40° off +z,
+        // beyond the 30° snap, but every right axis is level.
+        let mut e = UpEstimator::new();
+        for k in 0..10 {
+            e.observe(&upright_camera(0.02 * k as f64, 40f64.to_radians()));
+        }
+        assert_eq!(e.up(), Some(DVec3::Z));
+        // Rolled 20° about the viewing direction as well: the right axes leave the level plane,
+        // so the mean is kept.
+        let rolled = |c: Pose| Pose {
+            rotation: c.rotation * glam::DMat3::from_rotation_z(20f64.to_radians()),
+            translation: DVec3::ZERO,
+        };
+        let mut e = UpEstimator::new();
+        e.observe(&rolled(upright_camera(0.0, 40f64.to_radians())));
+        let up = e.up().unwrap();
+        assert!((up.dot(DVec3::Z) - 1.0).abs() > 1e-3, "{up:?}");
     }
 
     #[test]

@@ -52,7 +52,8 @@ use serde::{Deserialize, Serialize};
 #[serde(default, deny_unknown_fields)]
 pub struct ReconstructConfig {
     /// World up direction, when it is known. `None` (the default) estimates it from the camera
-    /// trajectory ([`UpEstimator`]: the mean camera up, snapped to a world axis within 30°) — over
+    /// trajectory ([`UpEstimator`]: the mean camera up, snapped to a world axis within 30°, or 50°
+    /// where the cameras' right axes stay level on it) — over
     /// the stream so far in a [`Reconstructor`], from the frame's own pose in [`reconstruct`]. On the
     /// synthetic rooms this gives their +z, on the HoloLens sample its +y.
     pub world_up: Option<[f64; 3]>,
