@@ -1,6 +1,7 @@
 //! The floor of a frame and what stands on it. The camera's height above the floor comes from the
 //! frame's farthest large level plane below it, checked against the stream's floor, which it
-//! updates. Then, against that floor: regions whose pixels lie on it are floor; slanted or
+//! updates. Then, against that floor: regions whose pixels lie on it are floor, and so are large
+//! blank ones of its colour (`FloorColour`) whatever their MVS depth; slanted or
 //! non-planar regions standing on it (plane MVS failing on a blank or far wall) take the upright
 //! plane of their floor-contact line; regions standing on a corner are cut into its two walls;
 //! upright planes take their distance (and, where the contact is long, their azimuth) from where
@@ -129,6 +130,38 @@ pub fn frame_floor(
     }
 }
 
+/// A large non-planar region whose MVS depth misses the stream's floor (a carpet whose texture
+/// the working scale blurs away) is floor where its mean colour lies within this distance (RGB,
+/// 0–255) of the colour the stream's floor has shown where its depth did fit …
+const FLOOR_COLOUR_MATCH: f64 = 12.0;
+/// … it covers at least this share of the grid …
+const FLOOR_COLOUR_MIN_AREA: f64 = 0.05;
+/// … and under this share of its pixels matched (`min_matchability`): its MVS depth is the blur's,
+/// not evidence of a surface off the floor (the seed-1 carpet regions of frames 243–297 after the
+/// 2026-12-24 walk fix: 20–25 % matched, colour 4–13 from the remembered floor's).
+const FLOOR_COLOUR_MAX_RELIABLE: f64 = 0.3;
+/// The remembered floor colour follows each frame's fitting floor regions by this weight.
+const FLOOR_COLOUR_RATE: f64 = 0.2;
+
+/// The colour of the stream's floor where its depth fitted it, remembered across frames.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct FloorColour(Option<DVec3>);
+
+impl FloorColour {
+    /// The remembered colour, `None` before a region fitted the floor.
+    pub fn get(&self) -> Option<DVec3> {
+        self.0
+    }
+
+    /// Follows one frame's area-weighted mean colour of the regions that fitted the floor.
+    pub fn observe(&mut self, colour: DVec3) {
+        self.0 = Some(match self.0 {
+            Some(c) => c + (colour - c) * FLOOR_COLOUR_RATE,
+            None => colour,
+        });
+    }
+}
+
 /// What [`settle_on_floor`] settles the regions against.
 #[derive(Debug, Clone, Copy)]
 pub struct FloorScene {
@@ -145,6 +178,8 @@ pub struct FloorScene {
     pub floor_of_stream: bool,
     /// The stream's dominant wall direction (camera frame), where known and used for holding.
     pub wall_axis: Option<DVec3>,
+    /// The colour of the stream's floor ([`FloorColour`]).
+    pub floor_colour: Option<DVec3>,
 }
 
 /// Settles the regions `kept` against the floor of `scene` (see the module docs): some become
@@ -157,13 +192,14 @@ pub fn settle_on_floor(
     scene: &FloorScene,
     grid: &FrameGrid,
     config: &ReconstructConfig,
-) {
+) -> Option<DVec3> {
     let FloorScene {
         up,
         camera_height: cam_h,
         floor_height: floor_h,
         floor_of_stream,
         wall_axis: manhattan_cam,
+        floor_colour: _,
     } = *scene;
     let floor_q = -up / floor_h;
     let manhattan_snap = f64::from(config.manhattan_snap_deg).to_radians();
@@ -207,11 +243,28 @@ pub fn settle_on_floor(
                         .is_some_and(|d| (d - floor_h).abs() < FLOOR_HEIGHT_M))
         })
     };
+    let (mut fitted_colour, mut fitted_area) = (DVec3::ZERO, 0usize);
+    let min_colour_area = FLOOR_COLOUR_MIN_AREA * grid.len() as f64;
     for k in kept
         .iter_mut()
         .filter(|k| floor_of_stream && (!k.planar || may_be_floor(k.q)))
     {
-        if floor_residual(k).is_some_and(|r| r <= config.planarity_gate) {
+        let Some(residual) = floor_residual(k) else {
+            continue;
+        };
+        if residual <= config.planarity_gate {
+            k.q = floor_q;
+            k.planar = true;
+            fitted_colour += k.colour * k.area as f64;
+            fitted_area += k.area;
+        } else if !k.planar
+            && k.area as f64 >= min_colour_area
+            && scene
+                .floor_colour
+                .is_some_and(|c| c.distance(k.colour) <= FLOOR_COLOUR_MATCH)
+            && (k.pixels().filter(|&(x, y)| grid.reliable(x, y)).count() as f64)
+                < FLOOR_COLOUR_MAX_RELIABLE * k.area as f64
+        {
             k.q = floor_q;
             k.planar = true;
         }
@@ -418,6 +471,7 @@ pub fn settle_on_floor(
             k.planar = false;
         }
     }
+    (fitted_area > 0).then(|| fitted_colour / fitted_area as f64)
 }
 
 /// The pieces of region `k` on either side of the vertical through `corner` (in the image of the

@@ -398,6 +398,7 @@ pub struct Reconstructor {
     config: ReconstructConfig,
     up: UpEstimator,
     floor: FloorEstimator,
+    floor_colour: floor::FloorColour,
     manhattan: ManhattanEstimator,
 }
 
@@ -408,6 +409,7 @@ impl Reconstructor {
             config,
             up: UpEstimator::new(),
             floor: FloorEstimator::new(),
+            floor_colour: floor::FloorColour::default(),
             manhattan: ManhattanEstimator::new(),
         }
     }
@@ -430,6 +432,7 @@ impl Reconstructor {
         let up = self.world_up();
         let stream = StreamState {
             floor: &mut self.floor,
+            floor_colour: &mut self.floor_colour,
             manhattan: &mut self.manhattan,
         };
         reconstruct_with_up(frame, det, mvs, &self.config, up, stream)
@@ -458,6 +461,8 @@ pub fn reconstruct(
 struct StreamState<'a> {
     /// The floor's height.
     floor: &'a mut FloorEstimator,
+    /// The floor's colour where its depth fitted it.
+    floor_colour: &'a mut floor::FloorColour,
     /// The dominant wall direction.
     manhattan: &'a mut ManhattanEstimator,
 }
@@ -474,6 +479,7 @@ fn reconstruct_with_up(
 ) -> Reconstruction {
     let StreamState {
         floor: floor_estimator,
+        floor_colour,
         manhattan,
     } = stream;
     let (gw, gh) = det.labels.size();
@@ -710,8 +716,11 @@ fn reconstruct_with_up(
             floor_height,
             floor_of_stream: stream_height.is_some(),
             wall_axis: manhattan_cam,
+            floor_colour: floor_colour.get(),
         };
-        floor::settle_on_floor(&mut kept, &scene, &grid, config);
+        if let Some(colour) = floor::settle_on_floor(&mut kept, &scene, &grid, config) {
+            floor_colour.observe(colour);
+        }
     }
 
     // --- Ceilings, where they meet the walls (`ceiling`) ---
@@ -2468,6 +2477,45 @@ mod tests {
                 .iter()
                 .all(|p| p.class != PlaneClass::Floor)
         );
+    }
+
+    /// A blank region below the horizon (no pixel matched) whose MVS depth scatters ±25 % about
+    /// the floor fits no plane. In a stream that has seen its floor fit in the same colour it is
+    /// floor; in a colour of its own it is rejected (and a matched one stays so: see
+    /// `a_floor_region_holding_clutter_takes_the_floor_the_stream_has_seen`).
+    #[test]
+    fn a_blank_region_of_the_floors_colour_is_floor_where_its_depth_misses_it() {
+        let (mut stream, _) = stream_that_has_seen_the_floor();
+        // One more frame now that the stream knows its floor: the floor fits, its colour is kept.
+        let (frame, det, mvs) = level_surface(3, 0.0);
+        assert_eq!(stream.reconstruct(&frame, &det, &mvs).planes.len(), 1);
+        let det = row_bands(std::slice::from_ref(&(30..48)));
+        let blank_off_floor = |frame: &PosedFrame| {
+            let mut mvs = floor_line_mvs(frame, |x, y| {
+                let k = if (x + y).is_multiple_of(2) {
+                    1.25
+                } else {
+                    0.75
+                };
+                Vec3::new(0.0, k / 1.5, 0.0)
+            });
+            mvs.matchability_work = Raster::filled(64, 48, 0.0);
+            mvs
+        };
+        let frame = floor_line_frame();
+        let rec = stream.reconstruct(&frame, &det, &blank_off_floor(&frame));
+        assert_eq!(rec.planes.len(), 1);
+        assert_eq!(rec.planes[0].class, PlaneClass::Floor);
+        let q = -rec.planes[0].plane.p;
+        assert!(
+            (q - DVec3::new(0.0, 1.0 / 1.5, 0.0)).length() < 1e-6,
+            "{q:?}"
+        );
+        let mut red = floor_line_frame();
+        red.rgb = image::RgbImage::from_pixel(256, 192, image::Rgb([200, 40, 40]));
+        let rec = stream.reconstruct(&red, &det, &blank_off_floor(&red));
+        assert!(rec.planes.is_empty(), "{:?}", rec.planes.len());
+        assert_eq!(rec.rejected_nonplanar, 1);
     }
 
     /// A strip of floor (grid rows 33–38, the floor 3.2–4.9 m away) beyond the floor region
