@@ -391,7 +391,7 @@ fn clutter_claimed_by_planes_stays_within_its_measured_share() {
     // walk keeping its clearance between waypoints): seed 1 95.5 % of 25569 px (two balls on the
     // carpet, whose plane-MVS depth is flat to 1 %, and a lamp pole), seed 5 98.9 % of 4586 px,
     // seed 4 100 % of 265 px, seeds 0 and 2 none in view: 96 % in all. (Before that walk fix,
-    // seed 1's camera stood 0.2 m from a lamp globe, which was 87 % unclaimed, and the share was
+    // seed 1's camera stood beside a lamp globe, which was 87 % unclaimed, and the share was
     // 31 %.) The bound guards against the rest of the clutter being claimed too.
     let (mut claimed_px, mut total) = (0.0, 0usize);
     for seed in [1u64, 5, 0, 2, 4] {

@@ -74,22 +74,26 @@ impl UpEstimator {
             return None;
         }
         let mean = mean.try_normalize()?;
-        let axis = [DVec3::X, DVec3::Y, DVec3::Z]
-            .into_iter()
-            .map(|a| a * mean.dot(a).signum())
-            .max_by(|a, b| a.dot(mean).total_cmp(&b.dot(mean)))?;
-        if axis.dot(mean) >= AXIS_SNAP_DEG.to_radians().cos() {
+        if let Some(axis) = nearest_axis(mean, AXIS_SNAP_DEG, |_| true) {
             return Some(axis);
         }
         let level_right = self.roll_sum / self.frames as f64;
-        let roll_held = [DVec3::X, DVec3::Y, DVec3::Z]
-            .into_iter()
-            .filter(|a| a.dot(level_right) <= ROLL_AXIS_DEG.to_radians().sin())
-            .map(|a| a * mean.dot(a).signum())
-            .max_by(|a, b| a.dot(mean).total_cmp(&b.dot(mean)))
-            .filter(|a| a.dot(mean) >= ROLL_SNAP_DEG.to_radians().cos());
+        let roll_held = nearest_axis(mean, ROLL_SNAP_DEG, |a| {
+            a.dot(level_right) <= ROLL_AXIS_DEG.to_radians().sin()
+        });
         Some(roll_held.unwrap_or(mean))
     }
+}
+
+/// The signed world axis nearest the unit `mean` among those `admit` lets in, where it lies within
+/// `within_deg` of it.
+fn nearest_axis(mean: DVec3, within_deg: f64, admit: impl Fn(DVec3) -> bool) -> Option<DVec3> {
+    [DVec3::X, DVec3::Y, DVec3::Z]
+        .into_iter()
+        .filter(|a| admit(*a))
+        .map(|a| a * mean.dot(a).signum())
+        .max_by(|a, b| a.dot(mean).total_cmp(&b.dot(mean)))
+        .filter(|a| a.dot(mean) >= within_deg.to_radians().cos())
 }
 
 #[cfg(test)]

@@ -199,7 +199,7 @@ pub fn settle_on_floor(
         floor_height: floor_h,
         floor_of_stream,
         wall_axis: manhattan_cam,
-        floor_colour: _,
+        floor_colour,
     } = *scene;
     let floor_q = -up / floor_h;
     let manhattan_snap = f64::from(config.manhattan_snap_deg).to_radians();
@@ -259,11 +259,8 @@ pub fn settle_on_floor(
             fitted_area += k.area;
         } else if !k.planar
             && k.area as f64 >= min_colour_area
-            && scene
-                .floor_colour
-                .is_some_and(|c| c.distance(k.colour) <= FLOOR_COLOUR_MATCH)
-            && (k.pixels().filter(|&(x, y)| grid.reliable(x, y)).count() as f64)
-                < FLOOR_COLOUR_MAX_RELIABLE * k.area as f64
+            && floor_colour.is_some_and(|c| c.distance(k.colour) <= FLOOR_COLOUR_MATCH)
+            && k.reliable_share(grid) < FLOOR_COLOUR_MAX_RELIABLE
         {
             k.q = floor_q;
             k.planar = true;
@@ -385,8 +382,7 @@ pub fn settle_on_floor(
             // A blank region's matched pixels lie on its outline, where they take the depth of
             // whatever occludes it (a lamp globe before a white wall): they cannot refute its
             // line.
-            let reliable = k.pixels().filter(|&(x, y)| grid.reliable(x, y)).count();
-            let max_residual = if (reliable as f64) < BLANK_MAX_RELIABLE * k.area as f64 {
+            let max_residual = if k.reliable_share(grid) < BLANK_MAX_RELIABLE {
                 f32::INFINITY
             } else {
                 SLANTED_MAX_RESIDUAL

@@ -911,6 +911,12 @@ impl Kept {
             .filter(|&(x, y)| *self.mask.get(x, y))
     }
 
+    /// The share of its pixels whose own cost curve matched ([`FrameGrid::reliable`]).
+    fn reliable_share(&self, grid: &FrameGrid) -> f64 {
+        let reliable = self.pixels().filter(|&(x, y)| grid.reliable(x, y)).count();
+        reliable as f64 / self.area.max(1) as f64
+    }
+
     /// The camera-frame points where its pixels' rays (of the grid camera `k_grid`) meet its plane,
     /// for the pixels whose ray meets it ahead.
     fn points_on_plane<'a>(&'a self, k_grid: &'a Intrinsics) -> impl Iterator<Item = DVec3> + 'a {
