@@ -138,7 +138,7 @@ fn fusion(c: &mut Criterion) {
     let wall = map.planes().next().expect("one plane").clone();
     let config = *map.config();
     group.bench_function("snapshot_wall_12m2", |b| {
-        b.iter(|| black_box(wall.snapshot(&config)))
+        b.iter(|| black_box(wall.snapshot(&config, wall.voted_class())))
     });
     group.finish();
 }

@@ -36,6 +36,9 @@ pub enum PlaneClass {
 /// Number of plane classes (ids 1..=NUM_CLASSES).
 pub const NUM_CLASSES: usize = 11;
 
+/// An upward-facing level surface less than this above the floor is floor, metres.
+pub const FLOOR_HEIGHT_M: f64 = 0.15;
+
 impl PlaneClass {
     /// Every class, in id order.
     pub const ALL: [PlaneClass; NUM_CLASSES] = [
@@ -55,6 +58,27 @@ impl PlaneClass {
     /// The class of a numeric id (1..=11); `None` for 0 or anything else.
     pub fn from_id(id: u8) -> Option<Self> {
         Self::ALL.get(usize::from(id).checked_sub(1)?).copied()
+    }
+
+    /// The class of an upward-facing level surface `height_m` above the floor by the usual
+    /// furniture heights: floor, box top, seat (a bed or sofa where `large_seat`, else a chair),
+    /// table top, cabinet or counter top.
+    pub fn of_level_surface(height_m: f64, large_seat: bool) -> Self {
+        if height_m < FLOOR_HEIGHT_M {
+            Self::Floor
+        } else if height_m < 0.35 {
+            Self::Box
+        } else if height_m < 0.6 {
+            if large_seat {
+                Self::BedSofa
+            } else {
+                Self::Chair
+            }
+        } else if height_m < 0.95 {
+            Self::Table
+        } else {
+            Self::Cabinet
+        }
     }
 
     /// Numeric id, 1..=11.

@@ -587,8 +587,12 @@ fn run(cli: Cli) -> Result<ExitCode> {
                         m.precision, m.recall, m.gt_matched, m.gt_planes, m.fused_planes
                     );
                     println!(
-                        "map geometry     normal {:.2}°  offset {:.3} m  polygon IoU {:.3} (observed part {:.3})",
-                        m.normal_err_deg, m.offset_err_m, m.polygon_iou, m.polygon_iou_observed
+                        "map geometry     normal {:.2}°  offset {:.3} m  polygon IoU {:.3} (observed part {:.3})  class {:.3}",
+                        m.normal_err_deg,
+                        m.offset_err_m,
+                        m.polygon_iou,
+                        m.polygon_iou_observed,
+                        m.class_accuracy
                     );
                     println!(
                         "map surface      chamfer {:.3} m (accuracy {:.3}, completeness {:.3})  F-score@5cm {:.3}",

@@ -102,6 +102,8 @@ pub struct Sightings {
 pub struct PlaneMatch {
     /// Map plane id.
     pub map_id: u64,
+    /// The map's class of it ([`PlaneMap::class_of`]).
+    pub class: PlaneClass,
     /// Whether it is confirmed (tentative planes are not in the published map).
     pub confirmed: bool,
     /// Its sightings.
@@ -179,6 +181,8 @@ pub struct MapReport {
     pub polygon_iou: f64,
     /// Mean polygon IoU against the observed part of the GT polygon.
     pub polygon_iou_observed: f64,
+    /// Share of the matched GT planes whose map plane has the GT class.
+    pub class_accuracy: f64,
     /// Chamfer distance (mean of accuracy and completeness), metres.
     pub chamfer_m: f64,
     /// F-score at 5 cm.
@@ -426,14 +430,14 @@ struct Fused {
 }
 
 impl Fused {
-    fn of(p: &crate::fusion::GlobalPlane, config: &crate::fusion::FusionConfig) -> Self {
-        let shape = p.shape(config);
+    fn of(p: &crate::fusion::GlobalPlane, map: &PlaneMap) -> Self {
+        let shape = p.shape(map.config());
         Self {
             id: p.id,
             confirmed: p.confirmed,
             observations: p.observations,
             certain_observations: p.certain_observations,
-            class: p.class(),
+            class: map.class_of(p),
             mean_depth_m: p.mean_depth_m(),
             view_span_m: p.view_span_m,
             normal_sigma_deg: p.normal_sigma_deg(),
@@ -461,6 +465,7 @@ impl Fused {
     fn as_match(&self, s: &PairScore) -> PlaneMatch {
         PlaneMatch {
             map_id: self.id,
+            class: self.class,
             confirmed: self.confirmed,
             observations: self.observations,
             certain_observations: self.certain_observations,
@@ -542,17 +547,16 @@ fn score_pair(g: &GtSampled, f: &Fused) -> Option<PairScore> {
 
 /// Scores the confirmed planes of `map` against the ground truth.
 pub fn evaluate_map(gt: &MapGroundTruth, map: &PlaneMap) -> MapReport {
-    let config = map.config();
-    let fused: Vec<Fused> = map.confirmed().map(|p| Fused::of(p, config)).collect();
+    let fused: Vec<Fused> = map.confirmed().map(|p| Fused::of(p, map)).collect();
     let tentative: Vec<Fused> = map
         .planes()
         .filter(|p| !p.confirmed)
-        .map(|p| Fused::of(p, config))
+        .map(|p| Fused::of(p, map))
         .collect();
     let mut outcomes = Vec::with_capacity(gt.planes.len());
     let mut fused_matched = vec![false; fused.len()];
     let mut fused_nearest: Vec<Option<GtNearest>> = vec![None; fused.len()];
-    let (mut gt_planes, mut gt_matched) = (0usize, 0usize);
+    let (mut gt_planes, mut gt_matched, mut same_class) = (0usize, 0usize, 0usize);
     let (mut angle, mut offset, mut iou, mut iou_obs) = (0.0, 0.0, 0.0, 0.0);
     for g in &gt.planes {
         let in_recall = g.area_m2 > RECALL_MIN_AREA_M2 && g.frames_seen >= RECALL_MIN_FRAMES;
@@ -613,8 +617,9 @@ pub fn evaluate_map(gt: &MapGroundTruth, map: &PlaneMap) -> MapReport {
                 median_angle_deg: crate::stats::median(g.sightings.iter().map(|s| s.1).collect()),
             },
         });
-        if let (true, Some((b, _))) = (in_recall, best) {
+        if let (true, Some((b, j))) = (in_recall, best) {
             gt_matched += 1;
+            same_class += usize::from(fused[j].class == g.plane.class);
             angle += b.angle_deg;
             offset += b.offset_m;
             iou += b.iou;
@@ -705,6 +710,7 @@ pub fn evaluate_map(gt: &MapGroundTruth, map: &PlaneMap) -> MapReport {
         offset_err_m: offset / m,
         polygon_iou: iou / m,
         polygon_iou_observed: iou_obs / m,
+        class_accuracy: same_class as f64 / m,
         chamfer_m: (accuracy_m + completeness_m) / 2.0,
         fscore: if p + r > 0.0 {
             2.0 * p * r / (p + r)

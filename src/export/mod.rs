@@ -45,7 +45,7 @@ pub struct MapDocument {
 
 /// Snapshots of the confirmed planes, by id.
 pub fn confirmed_snapshots(map: &PlaneMap) -> Vec<PlaneSnapshot> {
-    map.confirmed().map(|p| p.snapshot(map.config())).collect()
+    map.confirmed().map(|p| map.snapshot(p)).collect()
 }
 
 /// The JSON document of a map.

@@ -34,7 +34,7 @@ pub mod observation;
 pub use extent::{Extent, PlaneBasis, Polygon2, Shape};
 pub use observation::{ObserveConfig, PlaneObservation, observe};
 
-use crate::classes::{NUM_CLASSES, PlaneClass};
+use crate::classes::{FLOOR_HEIGHT_M, NUM_CLASSES, PlaneClass};
 use crate::geometry::plane::symmetric_eigen3;
 use crate::geometry::{WorldPlane, manhattan};
 use extent::FxMap;
@@ -189,6 +189,10 @@ impl FusionConfig {
         obs.normal_sigma_rad <= self.found_max_sigma_deg.to_radians()
     }
 }
+
+/// A level plane above the map's floor is a bed or sofa seat rather than a chair's from this
+/// extent, m² (a chair seat is about 0.2 m², a sofa's 1 m² or more).
+pub const LARGE_SEAT_M2: f64 = 0.5;
 
 /// The map's Manhattan frame is re-estimated every this many frames (it moves slowly, and the
 /// estimate reads every confirmed plane).
@@ -470,8 +474,8 @@ pub struct GlobalPlane {
 }
 
 impl GlobalPlane {
-    /// The voted class.
-    pub fn class(&self) -> PlaneClass {
+    /// The class its observations voted for (the map's class of it is [`PlaneMap::class_of`]).
+    pub fn voted_class(&self) -> PlaneClass {
         let best = (0..NUM_CLASSES)
             .max_by(|&a, &b| self.votes[a].total_cmp(&self.votes[b]))
             .unwrap_or(0);
@@ -504,8 +508,9 @@ impl GlobalPlane {
         self.plane.project(self.extent.basis().to_3d(p))
     }
 
-    /// A full description of the plane for sinks and export (boundary and mesh computed here).
-    pub fn snapshot(&self, config: &FusionConfig) -> PlaneSnapshot {
+    /// A full description of the plane for sinks and export (boundary and mesh computed here),
+    /// of class `class` ([`PlaneMap::snapshot`] gives the map's).
+    pub fn snapshot(&self, config: &FusionConfig, class: PlaneClass) -> PlaneSnapshot {
         let shape = self.shape(config);
         let to3 = |p: DVec2| self.point_3d(p).to_array();
         let polygons = shape
@@ -533,7 +538,7 @@ impl GlobalPlane {
         PlaneSnapshot {
             record: PlaneRecord {
                 id: self.id,
-                class: self.class(),
+                class,
                 colour: self.colour.map(|c| c.round().clamp(0.0, 255.0) as u8),
                 normal: self.plane.normal.to_array(),
                 offset: self.plane.offset,
@@ -676,6 +681,9 @@ pub struct PlaneMap {
     /// The dominant wall direction (horizontal unit vector) of the confirmed planes, re-estimated
     /// every [`MANHATTAN_EVERY_FRAMES`] frames.
     manhattan: Option<DVec3>,
+    /// The map's floor: the confirmed plane voted floor of the largest extent among those the
+    /// frames touched (see [`Self::class_of`]).
+    floor_id: Option<u64>,
 }
 
 /// The gate quantities between an observation (or plane) and a plane.
@@ -699,6 +707,7 @@ impl PlaneMap {
             frames: 0,
             confirmed_len: 0,
             manhattan: None,
+            floor_id: None,
         }
     }
 
@@ -720,6 +729,45 @@ impl PlaneMap {
     /// A plane by id.
     pub fn get(&self, id: u64) -> Option<&GlobalPlane> {
         self.planes.get(&id)
+    }
+
+    /// The map's floor (see [`Self::class_of`]).
+    pub fn floor(&self) -> Option<&GlobalPlane> {
+        self.floor_id
+            .and_then(|id| self.planes.get(&id))
+            .filter(|p| p.confirmed && p.voted_class() == PlaneClass::Floor)
+    }
+
+    /// A plane's semantic class: its vote, except that a plane voted floor which lies
+    /// [`FLOOR_HEIGHT_M`] or more above the map's floor (the confirmed plane voted floor of the
+    /// largest extent: not the heaviest, as a near surface outweighs a far floor) is classed by
+    /// that height ([`PlaneClass::of_level_surface`], a bed or sofa seat from
+    /// [`LARGE_SEAT_M2`]). A frame that sees no floor takes its lowest level surface for the
+    /// floor until the stream's floor is known: the HoloLens sample's cabinet top, 1.1 m above
+    /// its floor, was voted floor in 22 such frames.
+    pub fn class_of(&self, plane: &GlobalPlane) -> PlaneClass {
+        let voted = plane.voted_class();
+        let Some(floor) = self
+            .floor()
+            .filter(|f| voted == PlaneClass::Floor && f.id != plane.id)
+        else {
+            return voted;
+        };
+        let floor_plane = match floor.up {
+            Some(up) => floor.plane.oriented_like(up),
+            None => floor.plane,
+        };
+        let height = floor_plane.signed_distance(plane.point_3d(DVec2::ZERO));
+        if height < FLOOR_HEIGHT_M {
+            return voted;
+        }
+        let area_m2 = plane.extent.len() as f64 * plane.extent.cell_m().powi(2);
+        PlaneClass::of_level_surface(height, area_m2 >= LARGE_SEAT_M2)
+    }
+
+    /// [`GlobalPlane::snapshot`] with the map's class of the plane ([`Self::class_of`]).
+    pub fn snapshot(&self, plane: &GlobalPlane) -> PlaneSnapshot {
+        plane.snapshot(&self.config, self.class_of(plane))
     }
 
     /// Number of confirmed planes.
@@ -1009,6 +1057,10 @@ impl PlaneMap {
             } else if p.confirmed {
                 out.events.push(MapEvent::Updated { id });
             }
+            let (cells, floor_voted) = (p.extent.len(), p.voted_class() == PlaneClass::Floor);
+            if p.confirmed && floor_voted && self.floor().is_none_or(|f| cells > f.extent.len()) {
+                self.floor_id = Some(id);
+            }
         }
         self.expire(&mut out.events);
         out.touched = seen;
@@ -1130,6 +1182,9 @@ impl PlaneMap {
 
     /// Takes a plane out of the map and the index.
     fn remove(&mut self, id: u64) {
+        if self.floor_id == Some(id) {
+            self.floor_id = None;
+        }
         if let Some(p) = self.planes.remove(&id) {
             Self::unindex(&mut self.index, id, &p.voxels);
             self.confirmed_len -= usize::from(p.confirmed);
@@ -1358,6 +1413,9 @@ impl PlaneMap {
         let Some(g) = self.planes.remove(&gone) else {
             return false;
         };
+        if self.floor_id == Some(gone) {
+            self.floor_id = Some(keep);
+        }
         Self::unindex(&mut self.index, gone, &g.voxels);
         let Some(k) = self.planes.get_mut(&keep) else {
             return g.confirmed;
@@ -2090,6 +2148,39 @@ mod tests {
     }
 
     #[test]
+    fn a_level_plane_voted_floor_above_the_maps_floor_is_classed_by_its_height() {
+        let mut map = PlaneMap::new(config());
+        let level = |f: u64, z: f64, size: (f64, f64)| {
+            let mut o = rect_obs(f, DVec3::Z, DVec3::new(0.0, 0.0, z), size, 0.0, 2.0);
+            o.class = PlaneClass::Floor;
+            o.up = Some(DVec3::Z);
+            o
+        };
+        for f in 0..3 {
+            map.integrate(&[
+                level(f, 0.0, (4.0, 4.0)),
+                level(f, 1.1, (1.0, 0.6)),
+                level(f, 0.45, (1.0, 0.3)),
+            ]);
+        }
+        let class_at = |z: f64| {
+            let p = map
+                .confirmed()
+                .find(|p| (p.plane.signed_distance(DVec3::new(0.1, 0.1, z))).abs() < 0.01);
+            p.map(|p| (map.class_of(p), map.snapshot(p).record.class))
+        };
+        // Every plane voted floor; the largest is the map's floor, the others are classed by
+        // their heights above it (a 0.3 m² seat is a chair's).
+        assert_eq!(class_at(0.0), Some((PlaneClass::Floor, PlaneClass::Floor)));
+        assert_eq!(
+            class_at(1.1),
+            Some((PlaneClass::Cabinet, PlaneClass::Cabinet))
+        );
+        assert_eq!(class_at(0.45), Some((PlaneClass::Chair, PlaneClass::Chair)));
+        assert!(map.planes().all(|p| p.voted_class() == PlaneClass::Floor));
+    }
+
+    #[test]
     fn snapshot_has_polygon_mesh_and_voted_class() {
         let mut map = PlaneMap::new(config());
         for f in 0..3 {
@@ -2099,7 +2190,7 @@ mod tests {
             }
             map.integrate(&[o]);
         }
-        let s = map.get(1).unwrap().snapshot(map.config());
+        let s = map.snapshot(map.get(1).unwrap());
         assert_eq!(s.record.class, PlaneClass::Wall);
         assert_eq!(s.record.polygons.len(), 1);
         assert_eq!(s.record.polygons[0].outer.len(), 4);

@@ -525,7 +525,7 @@ impl Pipeline {
                         .iter()
                         .filter_map(|id| map.get(*id))
                         .filter(|p| p.confirmed)
-                        .map(|p| p.snapshot(map.config()))
+                        .map(|p| map.snapshot(p))
                         .collect();
                     let confirmed = map.confirmed_len();
                     trace.fuse_end = Some(Instant::now());

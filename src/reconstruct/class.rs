@@ -3,7 +3,7 @@
 //! whether they hang on a wall and, for small faces standing on the floor, their extent.
 
 use super::grid::FrameGrid;
-use super::{FACE_MIN_FLOOR_CONTACTS, FLOOR_HEIGHT_M, Kept, LEVEL_DEG, outline_owners};
+use super::{FACE_MIN_FLOOR_CONTACTS, Kept, LEVEL_DEG, outline_owners};
 use crate::classes::PlaneClass;
 use crate::geometry::Intrinsics;
 use glam::DVec3;
@@ -50,21 +50,7 @@ pub fn plane_class(
         Some(up) if n.dot(up) > level_cos => None,
         Some(up) if n.dot(-up) > level_cos => {
             let height = camera_height.map_or(0.0, |h| h - dist);
-            Some(if height < FLOOR_HEIGHT_M {
-                PlaneClass::Floor
-            } else if height < 0.35 {
-                PlaneClass::Box
-            } else if height < 0.6 {
-                if area_frac > 0.04 {
-                    PlaneClass::BedSofa
-                } else {
-                    PlaneClass::Chair
-                }
-            } else if height < 0.95 {
-                PlaneClass::Table
-            } else {
-                PlaneClass::Cabinet
-            })
+            Some(PlaneClass::of_level_surface(height, area_frac > 0.04))
         }
         Some(up) if n.dot(up).abs() < UPRIGHT_CLASS_DEG.to_radians().sin() => {
             let bright = k.colour.x + k.colour.y + k.colour.z;

@@ -33,7 +33,7 @@ mod grid;
 mod merge;
 mod split;
 
-use crate::classes::PlaneClass;
+use crate::classes::{FLOOR_HEIGHT_M, PlaneClass};
 use crate::detect::{Detections, PlaneInstance};
 use crate::frame::PosedFrame;
 use crate::geometry::{
@@ -129,8 +129,6 @@ pub struct ReconstructConfig {
 pub const UNRELIABLE_WEIGHT: f64 = 0.02;
 /// Fewest reliable pixels for a residual median over them alone.
 pub const MIN_RELIABLE: usize = 12;
-/// A horizontal surface less than this above the floor is floor, metres.
-const FLOOR_HEIGHT_M: f64 = 0.15;
 /// Planes within this of level are level surfaces (classes, and no floor-contact refit), degrees.
 const LEVEL_DEG: f64 = 25.0;
 /// A plane is framed by another (see `onto_framing_planes`) that owns at least this share of its
