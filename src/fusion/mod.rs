@@ -151,7 +151,8 @@ pub struct FusionConfig {
     /// are held); 0 turns it off.
     pub manhattan_snap_deg: f64,
     /// An observation whose normal standard error (`PlaneObservation::normal_sigma_rad`) exceeds
-    /// this many degrees may join a plane but never starts one: on 300-frame synthetic rooms
+    /// this many degrees may join a plane but never starts one (unless its normal lies on an
+    /// indoor axis: `uncertain_found_factor`): on 300-frame synthetic rooms
     /// (seeds 1, 5, 7), per-frame planes with a standard error of 5–10° are more than 10° off in
     /// 10–54 % of cases, beyond 10° in 56–95 %, under 5° in at most 3 %. By default 8: at first 7
     /// (mean map precision on four rooms 0.804; 10 gave 0.685, 15 gave 0.560); later, with the cap
@@ -180,6 +181,22 @@ pub struct FusionConfig {
     /// standard error, degrees): uncertain sightings add extent but barely move the fit.
     /// 0 turns the scaling off.
     pub obs_sigma_weight_deg: f64,
+    /// An uncertain observation (beyond `found_max_sigma_deg`) whose normal lies on an indoor axis
+    /// (within `uncertain_found_axis_deg` of level, or upright and within that of the wall
+    /// directions: reconstruction held it there) may start a plane after all, but such a plane is
+    /// confirmed only with this many times the usual sightings (`confirm_observations`) while
+    /// none of its sightings is certain. A far cabinet front or wall is seen well but never
+    /// certainly: seed-3 cabinet 23 (4.4 m away, frames 0–100) has 67 sightings within 5 cm of it,
+    /// on the wall direction, all with normal standard errors of 12–23°. On the four 300-frame
+    /// rooms (seeds 5 / 1 / 3 / 7; map precision 1.0 / 0.636 / 1.0 / 1.0, recall 0.667 / 0.353 /
+    /// 0.889 / 0.765 with it off) by default 8: precision 1.0 / 0.667 / 1.0 / 1.0, recall 0.667 /
+    /// 0.412 / 1.0 / 0.765 (cabinet 23 with 89 sightings, a seed-1 wall with 78); at 4 the same
+    /// recall but three false planes with 17–25 sightings (a 0.22 m² "box" at the seed-3 floor, a
+    /// seed-7 wall 14 cm before a far wall, a seed-1 plane 6 cm off a cabinet front) and seed-3 /
+    /// seed-7 precision 0.875 / 0.923; 16 as 8. 0 turns it off.
+    pub uncertain_found_factor: f64,
+    /// See `uncertain_found_factor`, degrees.
+    pub uncertain_found_axis_deg: f64,
 }
 
 impl FusionConfig {
@@ -215,6 +232,8 @@ impl Default for FusionConfig {
             confirm_view_span_m: 0.5,
             confirm_parallax: 0.2,
             confirm_slanted_factor: 2.0,
+            uncertain_found_factor: 8.0,
+            uncertain_found_axis_deg: 1.0,
             tentative_ttl_frames: 30,
             dormant_ttl_frames: 300,
             see_through_rel: 0.25,
@@ -900,8 +919,39 @@ impl PlaneMap {
         };
         // The camera travel is doubled for slanted planes only: a box turned from the walls, seen
         // from 2 m by cameras 0.6 m apart, is as well triangulated as a wall.
-        f64::from(count) >= factor(unusual) * f64::from(config.confirm_observations)
+        // A plane only uncertain sightings vouch for (`uncertain_found_factor`) needs many more.
+        let uncertain = if plane.certain_observations == 0 && config.uncertain_found_factor > 0.0 {
+            config.uncertain_found_factor
+        } else {
+            1.0
+        };
+        f64::from(count) >= uncertain * factor(unusual) * f64::from(config.confirm_observations)
             && plane.view_span_m >= factor(slanted) * span_m
+    }
+
+    /// Whether an observation's normal lies on an indoor axis: within `uncertain_found_axis_deg`
+    /// of level, or upright and within that of the wall directions (the stream's, else the
+    /// map's). Needs the world up.
+    fn on_axis(&self, obs: &PlaneObservation) -> bool {
+        let Some(up) = obs.up else {
+            return false;
+        };
+        let tolerance = self.config.uncertain_found_axis_deg.to_radians();
+        let n = obs.plane.normal;
+        let vertical = n.dot(up).abs();
+        if vertical > tolerance.cos() {
+            return true;
+        }
+        let Some(axis) = obs.wall_axis.or(self.manhattan) else {
+            return false;
+        };
+        let horizontal = (n - up * n.dot(up)).normalize_or_zero();
+        // Along the axis or across it (walls meet at right angles).
+        let along = horizontal
+            .dot(axis)
+            .abs()
+            .max(horizontal.cross(axis).dot(up).abs());
+        vertical < tolerance.sin() && along > tolerance.cos()
     }
 
     fn angle_gate(&self, plane: &GlobalPlane) -> f64 {
@@ -993,6 +1043,9 @@ impl PlaneMap {
             let id = match best {
                 Some((_, id)) => id,
                 None if self.config.is_certain(obs) => self.create(obs),
+                None if self.config.uncertain_found_factor > 0.0 && self.on_axis(obs) => {
+                    self.create(obs)
+                }
                 None => continue,
             };
             self.absorb_observation(id, obs);
@@ -1728,6 +1781,29 @@ mod tests {
         assert_eq!(confirmed_at(5.0), Some(2));
         // 30° off them: the 6th certain sighting is frame 10.
         assert_eq!(confirmed_at(30.0), Some(10));
+    }
+
+    #[test]
+    fn uncertain_sightings_on_an_axis_start_a_plane_that_needs_many_more_to_confirm() {
+        // Every sighting has a normal standard error of 15° (beyond `found_max_sigma_deg`) but
+        // the one of frame `certain`.
+        let confirmed_at = |turn_deg: f64, certain: Option<u64>| {
+            confirmation_frame(40, |f| {
+                let mut o = gravity_obs(f, turned(turn_deg, 0.0), Some(DVec3::X));
+                o.normal_sigma_rad = if Some(f) == certain {
+                    0.0
+                } else {
+                    15f64.to_radians()
+                };
+                o
+            })
+        };
+        // On the wall directions: `uncertain_found_factor` (8) × 3 sightings.
+        assert_eq!(confirmed_at(0.0, None), Some(23));
+        // Once one of them is certain, the usual three.
+        assert_eq!(confirmed_at(0.0, Some(2)), Some(2));
+        // 5° off the wall directions none may start a plane.
+        assert_eq!(confirmed_at(5.0, None), None);
     }
 
     #[test]
