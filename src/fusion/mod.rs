@@ -195,7 +195,8 @@ pub struct FusionConfig {
     /// seed-7 wall 14 cm before a far wall, a seed-1 plane 6 cm off a cabinet front) and seed-3 /
     /// seed-7 precision 0.875 / 0.923; 16 as 8. 0 turns it off.
     pub uncertain_found_factor: f64,
-    /// See `uncertain_found_factor`, degrees.
+    /// See `uncertain_found_factor`, degrees. By default 1; 0.25 gives the same four maps (the
+    /// normals reconstruction held to an axis lie on it to rounding).
     pub uncertain_found_axis_deg: f64,
 }
 
