@@ -671,6 +671,27 @@ fn run(cli: Cli) -> Result<ExitCode> {
                         );
                     }
                 }
+                if let Some(m) = &report.map_depth {
+                    println!(
+                        "map vs GT depth  {}/{} planes on the GT surface ({:.0} % of their area within {:.0} cm of it, mean {:.3} m off)",
+                        m.supported_planes,
+                        m.planes,
+                        m.supported_share * 100.0,
+                        planemvs::eval::map_depth::SUPPORT_M * 100.0,
+                        m.distance_m
+                    );
+                    for p in m.per_plane.iter().filter(|p| {
+                        p.supported_share < planemvs::eval::map_depth::SUPPORTED_PLANE_SHARE
+                    }) {
+                        println!(
+                            "map unsupported  plane {} {} {:.2} m²: {:.0} % on the GT surface",
+                            p.map_id,
+                            p.class.name(),
+                            p.area_m2,
+                            p.supported_share * 100.0
+                        );
+                    }
+                }
                 if let Some(t) = report.fuse_ms {
                     println!("fusion           {t:.2} ms per frame");
                 }

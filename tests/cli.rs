@@ -201,6 +201,44 @@ fn eval_stage_map_reports_the_map_object_on_the_bundled_synthetic_room() {
         "{m}"
     );
     assert!(v["plane_ap"].is_object() && v["depth_final"].is_object());
+    // The map against GT depth alone covers the same confirmed planes; a plane that matches a GT
+    // plane (here the floor, 1.4 mm off) lies on the GT surface, the false one (a 0.5 m² wall
+    // 1.7 m before a wall) mostly does not.
+    let md = &v["map_depth"];
+    assert_eq!(md["planes"], m["fused_planes"], "{md}");
+    let support: Vec<(u64, f64)> = md["per_plane"]
+        .as_array()
+        .expect("per-plane support")
+        .iter()
+        .map(|p| {
+            (
+                p["map_id"].as_u64().unwrap(),
+                p["supported_share"].as_f64().unwrap(),
+            )
+        })
+        .collect();
+    assert!(support.iter().all(|(_, s)| (0.0..=1.0).contains(s)), "{md}");
+    let share_of = |id: &serde_json::Value| {
+        support
+            .iter()
+            .find(|(i, _)| Some(*i) == id.as_u64())
+            .map(|(_, s)| *s)
+    };
+    let matched: Vec<f64> = planes
+        .iter()
+        .filter_map(|g| share_of(&g["matched"]["map_id"]))
+        .collect();
+    assert!(
+        !matched.is_empty() && matched.iter().all(|s| *s > 0.8),
+        "{md}"
+    );
+    let false_planes: Vec<f64> = m["unmatched"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter_map(|u| share_of(&u["map_id"]))
+        .collect();
+    assert!(false_planes.iter().all(|s| *s < 0.5), "{md}");
     // AbsRel's shares per GT depth band and per GT class add up to the image-averaged AbsRel.
     let breakdown = &v["abs_rel_breakdown"];
     for list in ["by_depth", "by_class"] {

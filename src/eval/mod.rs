@@ -11,6 +11,7 @@ pub mod clean;
 mod depth;
 pub mod dump;
 pub mod map;
+pub mod map_depth;
 pub mod planes;
 pub mod runner;
 mod segmentation;

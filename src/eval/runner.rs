@@ -146,6 +146,10 @@ pub struct EvalReport {
     /// The fused map against the world planes (stage `map`, sequences with world planes).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub map: Option<super::map::MapReport>,
+    /// The fused map against the GT depth alone (stage `map`, sequences with GT depth): how much
+    /// of each confirmed plane lies on a surface the GT depth saw.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub map_depth: Option<super::map_depth::MapDepthReport>,
     /// Mean fusion time per frame (observations + integration), ms (stage `map`).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub fuse_ms: Option<f64>,
@@ -350,6 +354,8 @@ pub fn evaluate(
     let mut map = crate::fusion::PlaneMap::new(options.fusion);
     let observe_config = crate::fusion::ObserveConfig::default();
     let mut map_gt = source.world_planes().map(super::map::MapGroundTruth::new);
+    let mut surface = super::map_depth::SurfaceSamples::new();
+    let mut surface_seen = false;
     let mut fuse_ms = 0.0;
     let mut failed = 0;
     let mut by_depth = LabelledShares::default();
@@ -407,6 +413,10 @@ pub fn evaluate(
                         eprintln!("frame {}: could not write dump: {e}", target.id);
                     }
                     if let Some(gt_depth) = &target.depth {
+                        if with_map {
+                            surface.observe(&target, gt_depth);
+                            surface_seen = true;
+                        }
                         acc_final.add(depth_metrics(
                             rec.depth.as_slice(),
                             gt_depth.as_slice(),
@@ -520,6 +530,8 @@ pub fn evaluate(
             .as_ref()
             .filter(|_| with_map)
             .map(|gt| super::map::evaluate_map(gt, &map)),
+        map_depth: (with_map && surface_seen)
+            .then(|| super::map_depth::evaluate_map_depth(&surface, &map)),
         fuse_ms: with_map.then(|| fuse_ms / n),
         abs_rel_breakdown: AbsRelBreakdown {
             by_depth: by_depth.report(&depth_band_names(), with_planes),
