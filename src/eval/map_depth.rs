@@ -98,6 +98,10 @@ pub struct PlaneSupport {
     pub map_id: u64,
     /// The map's class of it.
     pub class: PlaneClass,
+    /// Its unit normal and offset (`n·x + d = 0`, world frame), to find it in the viewer.
+    pub normal: [f64; 3],
+    /// See `normal`.
+    pub offset: f64,
     /// Its extent, m².
     pub area_m2: f64,
     /// Share of its extent's cells with GT surface within [`SUPPORT_M`].
@@ -147,6 +151,8 @@ pub fn evaluate_map_depth(samples: &SurfaceSamples, map: &PlaneMap) -> MapDepthR
             PlaneSupport {
                 map_id: p.id,
                 class: map.class_of(p),
+                normal: p.plane.normal.to_array(),
+                offset: p.plane.offset,
                 area_m2,
                 supported_share: share,
                 distance_m: (supported > 0).then(|| dist / supported as f64),
