@@ -728,7 +728,7 @@ pub fn evaluate_map(gt: &MapGroundTruth, map: &PlaneMap) -> MapReport {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::fusion::{FusionConfig, PlaneObservation};
     use crate::geometry::WorldPlane;
@@ -736,7 +736,7 @@ mod tests {
     /// Sightings of the 2 × 2 m square `x ∈ [0, 2]`, `z ∈ [0, 2]` of the wall `y = 2` (normal −y,
     /// towards the cameras at y = 0), turned by `turn_deg` about the vertical through (1, 2) and
     /// moved `shift` metres towards the cameras; `frame` moves the camera 0.2 m along x.
-    fn sighting(frame: u64, turn_deg: f64, shift: f64) -> PlaneObservation {
+    pub(crate) fn sighting(frame: u64, turn_deg: f64, shift: f64) -> PlaneObservation {
         let t = turn_deg.to_radians();
         let normal = DVec3::new(t.sin(), -t.cos(), 0.0);
         let along = DVec3::new(t.cos(), t.sin(), 0.0);

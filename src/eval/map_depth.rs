@@ -182,51 +182,29 @@ pub fn evaluate_map_depth(samples: &SurfaceSamples, map: &PlaneMap) -> MapDepthR
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::fusion::{FusionConfig, PlaneObservation};
-    use crate::geometry::{Intrinsics, Pose, WorldPlane};
+    use crate::eval::map::tests::sighting;
+    use crate::fusion::FusionConfig;
+    use crate::geometry::{Intrinsics, Pose};
     use crate::raster::Raster;
+    use glam::DMat3;
 
-    /// A sighting of the 2 × 2 m wall z = 2 (x, y ∈ [−1, 1]) facing a camera at `camera`.
-    fn wall(frame_id: u64, camera: DVec3) -> PlaneObservation {
-        let mut points = Vec::new();
-        for j in 0..=40 {
-            for i in 0..=40 {
-                points.push(DVec3::new(
-                    -1.0 + 0.05 * f64::from(i),
-                    -1.0 + 0.05 * f64::from(j),
-                    2.0,
-                ));
-            }
-        }
-        PlaneObservation {
-            frame_id,
-            timestamp_ns: 0,
-            plane: WorldPlane::new(DVec3::NEG_Z, 2.0).unwrap(),
-            class: PlaneClass::Wall,
-            score: 0.9,
-            colour: [100.0; 3],
-            weights: vec![1.0; points.len()],
-            points,
-            median_depth_m: 2.0,
-            normal_sigma_rad: 0.0,
-            camera,
-            up: None,
-            wall_axis: None,
-        }
-    }
-
-    /// The GT depth of a 512 × 384 camera at the origin looking along +z: `depth(x)` per column
+    /// The GT depth of a 512 × 384 camera at (1, 0, 1) looking along +y at the wall of
+    /// [`sighting`] (`y = 2`): `depth(u)` per column, the left half of the image seeing x < 1
     /// (samples 3 cm apart at 2 m).
     fn gt_samples(depth: impl Fn(u32) -> f32) -> SurfaceSamples {
         let k = Intrinsics::new(256.0, 256.0, 255.5, 191.5, 512, 384).unwrap();
-        let gt = Raster::from_fn(512, 384, |x, _| depth(x));
+        let gt = Raster::from_fn(512, 384, |u, _| depth(u));
+        let looking_along_y = Pose {
+            rotation: DMat3::from_cols(DVec3::X, DVec3::NEG_Z, DVec3::Y),
+            translation: DVec3::new(1.0, 0.0, 1.0),
+        };
         let frame = PosedFrame::new(
             0,
             0,
             image::RgbImage::new(512, 384),
             Some(gt.clone()),
             k,
-            Pose::IDENTITY,
+            looking_along_y,
         )
         .unwrap();
         let mut s = SurfaceSamples::new();
@@ -241,7 +219,7 @@ mod tests {
             ..FusionConfig::default()
         });
         for f in 0..3 {
-            map.integrate(&[wall(f, DVec3::new(0.2 * f as f64, 0.0, 0.0))]);
+            map.integrate(&[sighting(f, 0.0, 0.0)]);
         }
         assert_eq!(map.confirmed_len(), 1);
         map
@@ -261,7 +239,7 @@ mod tests {
         assert_eq!(r.supported_planes, 0, "{r:?}");
         assert_eq!(r.per_plane[0].distance_m, None);
         // The left half of the view at 2 m, the right at 3 m: about half the wall is supported.
-        let r = evaluate_map_depth(&gt_samples(|x| if x < 256 { 2.0 } else { 3.0 }), &map);
+        let r = evaluate_map_depth(&gt_samples(|u| if u < 256 { 2.0 } else { 3.0 }), &map);
         let share = r.per_plane[0].supported_share;
         assert!((0.4..0.6).contains(&share), "{r:?}");
     }

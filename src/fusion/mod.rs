@@ -194,10 +194,10 @@ pub struct FusionConfig {
     /// recall but three false planes with 17–25 sightings (a 0.22 m² "box" at the seed-3 floor, a
     /// seed-7 wall 14 cm before a far wall, a seed-1 plane 6 cm off a cabinet front) and seed-3 /
     /// seed-7 precision 0.875 / 0.923; 16 as 8. Against the GT depth alone (`eval`'s
-    /// `map_depth`), at 8 the rule adds two planes on the GT surface (cabinet 23, the seed-1
-    /// wall), swaps a seed-1 false plane for another, and adds a seed-7 2.5 m² "window" with 7 %
-    /// of its extent on the GT surface, which the plane-GT precision counts as matched (a
-    /// monitor, 1.3 cm off). 0 turns it off.
+    /// `map_depth`), at 8 the rule adds three planes on the GT surface (two on seed 3, cabinet 23
+    /// one of them; the seed-1 wall), swaps a seed-1 false plane for another, and adds a seed-7
+    /// 2.5 m² "window" with 7 % of its extent on the GT surface, which the plane-GT precision
+    /// counts as matched (a monitor, 1.3 cm off). 0 turns it off.
     pub uncertain_found_factor: f64,
     /// See `uncertain_found_factor`, degrees. By default 1; 0.25 gives the same four maps (the
     /// normals reconstruction held to an axis lie on it to rounding).
