@@ -56,10 +56,20 @@ fn mvs(c: &mut Criterion) {
         .unwrap_or_default();
     assert_eq!(priors.len(), 16, "the bench scene has 16 planes");
     let three: Vec<_> = frames[1..=3].iter().collect();
+    // The default config sweeps no priors; this one sweeps them (with the default gate).
+    let with_priors = SweepMatcher::new(MvsConfig {
+        plane_priors: 16,
+        ..MvsConfig::default()
+    })
+    .expect("prior config");
+    let warm = with_priors
+        .estimate_with_priors(&frames[0], &three, &priors)
+        .expect("mvs");
+    eprintln!("one run, 3 sources, 16 priors: {:?}", warm.timings);
     group.bench_function("640x480_3src_16priors", |b| {
         b.iter(|| {
             black_box(
-                matcher
+                with_priors
                     .estimate_with_priors(&frames[0], &three, &priors)
                     .expect("mvs"),
             )

@@ -424,9 +424,11 @@ fn a_plane_prior_is_swept_at_its_plane_in_the_target_camera() {
         frame(&renderer, &k(), tgt, 0),
         frame(&renderer, &k(), src, 1),
     );
-    // One hypothesis, p = (−2, −2, −2), no fronto-parallel ones, and priors swept.
+    // One hypothesis, p = (−2, −2, −2), no fronto-parallel ones, and priors swept at every pixel
+    // (the wall is textured, so the default gate would keep them from it).
     let config = MvsConfig {
         plane_priors: 8,
+        prior_max_matchability: 0.0,
         hypotheses: planemvs::mvs::hypotheses::HypothesisConfig {
             per_axis: 1,
             ..Default::default()

@@ -35,7 +35,6 @@ use glam::Vec3;
 use hypotheses::{Hypotheses, HypothesisConfig};
 use refine::RefineConfig;
 use serde::{Deserialize, Serialize};
-use std::borrow::Cow;
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
@@ -147,13 +146,25 @@ pub struct MvsConfig {
     /// one more slanted hypothesis at its exact plane in this camera); 0 (the default) ignores
     /// them. A blank or receding wall gives every pixel a flat cost curve, and the coarse
     /// hypothesis grid has no plane that gathers the evidence along its edges (corner, floor line,
-    /// pictures); its own plane from an earlier frame does. It trades the map for depth: at 32, on
-    /// four full 300-frame rooms (seeds 5 / 1 / 3 / 7) pixel AbsRel 0.0657 / 0.0717 / 0.1479 /
-    /// 0.1538 → 0.0517 / 0.0661 / 0.1390 / 0.1186 and stitched AbsRel 0.0209 / 0.0677 / 0.0481 /
-    /// 0.0306 → 0.0210 / 0.0630 / 0.0426 / 0.0302, plane AP up on all four, but map precision
-    /// 1.0 → 0.889 / 0.800 / 0.750 / 0.846: a plane seen wrong in one frame is matched again in
-    /// the next (`docs/MVS.md`). HoloLens sample (100 frames): pixel AbsRel 0.0924 → 0.0845.
+    /// pictures); its own plane from an earlier frame does. Only textureless pixels take them
+    /// (`prior_max_matchability`). At 32, on four full 300-frame rooms (seeds 5 / 1 / 3 / 7)
+    /// pixel AbsRel 0.0657 / 0.0994 / 0.0674 / 0.1538 → 0.0585 / 0.0872 / 0.0650 / 0.1214 and
+    /// stitched 0.0209 / 0.0810 / 0.0301 / 0.0306 → 0.0201 / 0.0764 / 0.0268 / 0.0307 at the same
+    /// map precision and recall; on the HoloLens sample (100 frames) pixel / stitched AbsRel
+    /// 0.0924 / 0.0797 → 0.0895 / 0.0776, but its map takes two more planes off the GT surface
+    /// and `synth_room1` is worse (pixel 0.161 → 0.172, plane AP 0.604 → 0.577), so it stays off
+    /// (`docs/MVS.md`).
     pub plane_priors: usize,
+    /// A pixel takes the plane priors into its soft-argmax only where its own pooled cost curve
+    /// dips less than this below its mean (textureless: `volume::curve_confidence`, the measure
+    /// of reconstruction's `min_matchability`); elsewhere it keeps what the fixed hypotheses
+    /// give. 0 lets every pixel take them. Ungated, a plane seen wrong in one frame was matched
+    /// again in the next wherever it fit, and the map confirmed false planes: on the four full
+    /// rooms map precision 1.0 / 0.667 / 1.0 / 1.0 fell to 0.889 / 0.533 / 1.0 / 0.846 (pixel
+    /// AbsRel 0.0517 / 0.0809 / 0.0581 / 0.1186); at 0.2 to 0.889 / 0.600 / 1.0 / 0.917 (0.0549 /
+    /// 0.0828 / 0.0609 / 0.1196), at 0.15 to 0.900 / 0.600 / 1.0 / 0.909; by default 0.1: the
+    /// same precision and recall as without priors.
+    pub prior_max_matchability: f32,
 }
 
 impl Default for MvsConfig {
@@ -180,6 +191,7 @@ impl Default for MvsConfig {
             upsample_sigma_r: 10.0,
             feature_cache: 32,
             plane_priors: 0,
+            prior_max_matchability: 0.1,
         }
     }
 }
@@ -233,6 +245,15 @@ impl MvsConfig {
                 format!(
                     "must be at most {MAX_PLANE_PRIORS}, got {}",
                     self.plane_priors
+                ),
+            );
+        }
+        if !(self.prior_max_matchability >= 0.0 && self.prior_max_matchability.is_finite()) {
+            return bad(
+                "prior_max_matchability",
+                format!(
+                    "must be finite and at least 0, got {}",
+                    self.prior_max_matchability
                 ),
             );
         }
@@ -371,22 +392,16 @@ impl SweepMatcher {
         })
     }
 
-    /// The hypotheses of `target`: the fixed set, then the first `plane_priors` of `priors` in
-    /// the target's camera (`p = −q`, `qᵀX = 1`) where they are finite.
-    fn with_priors(&self, target: &PosedFrame, priors: &[WorldPlane]) -> Cow<'_, [Vec3]> {
-        if priors.is_empty() || self.config.plane_priors == 0 {
-            return Cow::Borrowed(&self.hypotheses);
-        }
-        let mut all = self.hypotheses.clone();
-        all.extend(
-            priors
-                .iter()
-                .take(self.config.plane_priors)
-                .filter_map(|w| w.to_cam(&target.world_from_cam))
-                .map(|c| c.p.as_vec3())
-                .filter(|p| p.is_finite()),
-        );
-        Cow::Owned(all)
+    /// The first `plane_priors` of `priors` in the target's camera (`p = −q`, `qᵀX = 1`) where
+    /// they are finite.
+    fn priors_in(&self, target: &PosedFrame, priors: &[WorldPlane]) -> Vec<Vec3> {
+        priors
+            .iter()
+            .take(self.config.plane_priors)
+            .filter_map(|w| w.to_cam(&target.world_from_cam))
+            .map(|c| c.p.as_vec3())
+            .filter(|p| p.is_finite())
+            .collect()
     }
 
     /// A spare curve buffer, or a new empty one.
@@ -525,13 +540,15 @@ impl Matcher for SweepMatcher {
             coarse: &weights,
             fine: fine.as_ref().map(|f| (f, cfg.fine_aggregation_weight)),
         };
-        let hypotheses = self.with_priors(target, priors);
-        let sa = volume::plane_soft_argmax(
+        let priors = self.priors_in(target, priors);
+        let sa = volume::plane_soft_argmax_with_priors(
             &pooled,
             &rays_vol,
-            &hypotheses,
+            &self.hypotheses,
+            &priors,
             &aggregation,
             cfg.temperature,
+            cfg.prior_max_matchability,
         );
         timings.aggregation_ms = ms_since(t);
         // Given back in the order they are taken again (largest last), so each keeps its size.

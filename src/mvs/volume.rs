@@ -415,11 +415,67 @@ pub fn plane_soft_argmax(
     aggregation: &Aggregation,
     temperature: f32,
 ) -> SoftArgmax {
-    let n = curves.width as usize * curves.height as usize;
+    plane_soft_argmax_with_priors(curves, rays, hypotheses, &[], aggregation, temperature, 0.0)
+}
+
+/// [`plane_soft_argmax`] over `hypotheses` and `priors`, where a pixel takes the priors into its
+/// softmin only if its own cost curve dips less than `prior_max_matchability` below its mean
+/// ([`curve_confidence`]; 0: every pixel does). A matched pixel keeps the estimate of the fixed
+/// hypotheses; a textureless one (blank wall) takes the prior plane its aggregated evidence
+/// favours.
+pub fn plane_soft_argmax_with_priors(
+    curves: &CostCurves,
+    rays: &[Vec3],
+    hypotheses: &[Vec3],
+    priors: &[Vec3],
+    aggregation: &Aggregation,
+    temperature: f32,
+    prior_max_matchability: f32,
+) -> SoftArgmax {
     let normalised = Normalised::new(aggregation, curve_confidence(curves));
-    let spare_len = if aggregation.fine.is_some() { n } else { 0 };
+    let fixed = accumulate(curves, rays, hypotheses, &normalised, temperature);
+    if priors.is_empty() {
+        let (planes, confidence) = fixed
+            .iter()
+            .map(|a| a.finish(hypotheses.len(), temperature))
+            .unzip();
+        return SoftArgmax { planes, confidence };
+    }
+    let with_priors = accumulate(curves, rays, priors, &normalised, temperature);
+    let all = hypotheses.len() + priors.len();
+    let (planes, confidence) = fixed
+        .iter()
+        .zip(with_priors)
+        .zip(&normalised.confidence)
+        .map(|((f, p), &matchability)| {
+            if prior_max_matchability > 0.0 && matchability >= prior_max_matchability {
+                f.finish(hypotheses.len(), temperature)
+            } else {
+                let mut merged = *f;
+                merged.merge(p, temperature);
+                merged.finish(all, temperature)
+            }
+        })
+        .unzip();
+    SoftArgmax { planes, confidence }
+}
+
+/// Every pixel's softmin over `hypotheses`, each slice aggregated by `normalised`.
+fn accumulate(
+    curves: &CostCurves,
+    rays: &[Vec3],
+    hypotheses: &[Vec3],
+    normalised: &Normalised,
+    temperature: f32,
+) -> Vec<Softmin> {
+    let n = curves.width as usize * curves.height as usize;
+    let spare_len = if normalised.aggregation.fine.is_some() {
+        n
+    } else {
+        0
+    };
     let blocks: Vec<&[Vec3]> = hypotheses.chunks(LANES).collect();
-    let accumulated = blocks
+    blocks
         .par_iter()
         .fold(
             || {
@@ -455,12 +511,7 @@ pub fn plane_soft_argmax(
                 }
                 a
             },
-        );
-    let (planes, confidence) = accumulated
-        .iter()
-        .map(|a| a.finish(hypotheses.len(), temperature))
-        .unzip();
-    SoftArgmax { planes, confidence }
+        )
 }
 
 /// The cost of inverse depth `s` at pixel `i` with the out-of-range and unseen rules.
@@ -609,6 +660,72 @@ mod tests {
         // ...and the spike is spread over the left side.
         assert!(img[2 * 20 + 4] < 2.0 && img[2 * 20 + 4] > 1.0);
         assert!((img[20] - 1.0).abs() < 0.5);
+    }
+
+    #[test]
+    fn only_textureless_pixels_take_the_plane_priors_when_gated() {
+        // Left half textured: a steep cost curve with its minimum at inverse depth 0.58, between
+        // the fixed hypotheses 0.5 and 1.5 and next to the prior 0.6. Right half textureless: a
+        // dip of 0.05 at 0.6. An edge in the guide keeps the halves apart.
+        let (w, h) = (20usize, 4usize);
+        let levels = super::super::cost::InverseDepthLevels::new(0.5, 10.0, 96);
+        let mut data = Vec::with_capacity(w * h * levels.count);
+        for i in 0..w * h {
+            for l in 0..levels.count {
+                let s = levels.at(l);
+                data.push(if i % w < 10 {
+                    (s - 0.58).abs()
+                } else {
+                    0.5 - 0.05 * (1.0 - (s - 0.6).abs() / 0.1).max(0.0)
+                });
+            }
+        }
+        let curves = CostCurves {
+            width: w as u32,
+            height: h as u32,
+            inv_step: 1.0 / levels.step,
+            levels,
+            data,
+        };
+        let guide = Raster::from_fn(w as u32, h as u32, |x, _| if x < 10 { 0.0 } else { 200.0 });
+        let weights = EdgeWeights::new(&guide, 2.0, 5.0);
+        let aggregation = Aggregation {
+            coarse: &weights,
+            fine: None,
+        };
+        let rays = vec![Vec3::Z; w * h];
+        let fixed = [0.25f32, 0.5, 1.5].map(|s| Vec3::new(0.0, 0.0, -s));
+        let priors = [Vec3::new(0.0, 0.0, -0.6)];
+        let run = |gate: f32| {
+            plane_soft_argmax_with_priors(
+                &curves,
+                &rays,
+                &fixed,
+                &priors,
+                &aggregation,
+                0.002,
+                gate,
+            )
+            .planes
+        };
+        let (left, right) = (2 * w + 3, 2 * w + 16);
+        let everywhere = run(0.0);
+        assert!(
+            (everywhere[left].z + 0.6).abs() < 1e-3,
+            "{}",
+            everywhere[left]
+        );
+        assert!(
+            (everywhere[right].z + 0.6).abs() < 1e-3,
+            "{}",
+            everywhere[right]
+        );
+        let gated = run(0.2);
+        assert!((gated[left].z + 0.5).abs() < 1e-3, "{}", gated[left]);
+        assert!((gated[right].z + 0.6).abs() < 1e-3, "{}", gated[right]);
+        // Without priors the textureless half has no plane of its own at 0.6.
+        let none = plane_soft_argmax(&curves, &rays, &fixed, &aggregation, 0.002).planes;
+        assert!((none[right].z + 0.6).abs() > 0.05, "{}", none[right]);
     }
 
     #[test]
