@@ -103,6 +103,17 @@ pub struct FusionConfig {
     /// 0.810 → 0.879 at recall 0.489; counting only certain observations for every plane gave
     /// 0.929 but lost a seed-5 sofa face, recall 0.475). 1 turns it off.
     pub confirm_slanted_factor: f64,
+    /// … and of those certain observations only the ones whose normal lies within this many
+    /// degrees of the plane's when they join count. A plane MVS fits across a room corner (the
+    /// chord of the two walls, upright, 28° off them on seed 1, 5–7 m² in the map) was confirmed
+    /// by 10 certain sightings whose normals scattered 10–20° about it (median 10°, tilted 12–19°
+    /// off upright), since each view sees the corner at another angle; the sightings of real
+    /// planes scatter 0–3° (median; a seed-5 box face 21° off the walls 5°). On the four
+    /// 300-frame rooms (seeds 5 / 1 / 3 / 7) by default 10: map precision 1.0 / 0.667 / 1.0 / 1.0
+    /// → 1.0 / 0.727 / 1.0 / 1.0 at the same recall; at 6 the box face was lost (seed-5 recall
+    /// 0.667 → 0.611). The HoloLens maps (100 frames, and the bundled 40) and `synth_room1` are
+    /// unchanged. 90 turns it off.
+    pub confirm_agree_deg: f64,
     /// A tentative plane unseen for this many frames is removed …
     pub tentative_ttl_frames: u64,
     /// … unless it has `confirm_observations` sightings and a usual orientation (level, or
@@ -237,6 +248,7 @@ impl Default for FusionConfig {
             confirm_view_span_m: 0.5,
             confirm_parallax: 0.2,
             confirm_slanted_factor: 2.0,
+            confirm_agree_deg: 10.0,
             uncertain_found_factor: 8.0,
             uncertain_found_axis_deg: 1.0,
             tentative_ttl_frames: 30,
@@ -465,8 +477,11 @@ pub struct GlobalPlane {
     /// Per-frame observations fused (merges add up).
     pub observations: u32,
     /// Of those, the ones certain enough to start a plane (normal standard error at most
-    /// `found_max_sigma_deg`): only these count towards confirmation.
+    /// `found_max_sigma_deg`).
     pub certain_observations: u32,
+    /// Of those, the ones whose normal lay within `confirm_agree_deg` of the plane's when they
+    /// joined (the founding one included): only these vouch for an unusual orientation.
+    pub agreeing_observations: u32,
     /// Class votes (score × points), by class id − 1.
     pub votes: [f64; NUM_CLASSES],
     /// Mean colour of the observed pixels.
@@ -918,7 +933,7 @@ impl PlaneMap {
         // one view after another).
         let unusual = slanted || off_axis;
         let count = if unusual {
-            plane.certain_observations
+            plane.agreeing_observations
         } else {
             plane.observations
         };
@@ -1310,6 +1325,7 @@ impl PlaneMap {
                 weight: 0.0,
                 observations: 0,
                 certain_observations: 0,
+                agreeing_observations: 0,
                 votes: [0.0; NUM_CLASSES],
                 colour: obs.colour,
                 first_seen: seen,
@@ -1411,7 +1427,11 @@ impl PlaneMap {
         plane.weight += m.w;
         plane.votes[usize::from(obs.class.id() - 1)] += f64::from(obs.score) * n_points;
         plane.observations += 1;
-        plane.certain_observations += u32::from(self.config.is_certain(obs));
+        let certain = self.config.is_certain(obs);
+        let agrees = plane.plane.normal.dot(obs.plane.normal).abs()
+            >= self.config.confirm_agree_deg.to_radians().cos();
+        plane.certain_observations += u32::from(certain);
+        plane.agreeing_observations += u32::from(certain && agrees);
         plane.depth_sum_m += obs.median_depth_m;
         plane.last_seen = Sighting {
             frame_id: obs.frame_id,
@@ -1486,6 +1506,7 @@ impl PlaneMap {
         }
         k.observations += g.observations;
         k.certain_observations += g.certain_observations;
+        k.agreeing_observations += g.agreeing_observations;
         k.depth_sum_m += g.depth_sum_m;
         if g.first_seen.frame_id < k.first_seen.frame_id {
             k.first_seen = g.first_seen;
@@ -1786,6 +1807,42 @@ mod tests {
         assert_eq!(confirmed_at(5.0), Some(2));
         // 30° off them: the 6th certain sighting is frame 10.
         assert_eq!(confirmed_at(30.0), Some(10));
+    }
+
+    #[test]
+    fn only_sightings_that_agree_confirm_an_unusual_orientation() {
+        // A plane 30° off the wall directions; every other sighting is certain (σ 4°) but tilted
+        // 12° off it, a small patch whose points still lie on the plane: it joins (the angle gate
+        // widens by 2σ) but does not vouch for the orientation, as the chord that plane MVS
+        // fits across a room corner is seen at a new angle from each view.
+        let centre = PlaneBasis::new(turned(30.0, 0.0), DVec3::new(0.0, 2.0, 0.0))
+            .to_3d(DVec2::new(1.5, 1.0));
+        let confirmed_at = |agree_deg: f64| {
+            let mut map = PlaneMap::new(FusionConfig {
+                confirm_agree_deg: agree_deg,
+                ..config()
+            });
+            (0..16u64).find(|&f| {
+                let o = if f % 2 == 1 {
+                    let mut o = rect_obs(f, turned(30.0, 12.0), centre, (0.2, 0.2), 0.0, 2.0);
+                    o.up = Some(DVec3::Z);
+                    o.wall_axis = Some(DVec3::X);
+                    o.normal_sigma_rad = 4f64.to_radians();
+                    o
+                } else {
+                    gravity_obs(f, turned(30.0, 0.0), Some(DVec3::X))
+                };
+                let out = map.integrate(&[o]);
+                assert_eq!(map.planes().count(), 1, "frame {f}: the tilted patch joins");
+                out.events
+                    .iter()
+                    .any(|e| matches!(e, MapEvent::Added { .. }))
+            })
+        };
+        // Every certain sighting counts: the 6th is frame 5.
+        assert_eq!(confirmed_at(90.0), Some(5));
+        // Only the agreeing ones (10°): the 6th is frame 10.
+        assert_eq!(confirmed_at(10.0), Some(10));
     }
 
     #[test]
