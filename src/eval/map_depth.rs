@@ -3,12 +3,13 @@
 //! it. The GT depth of every evaluated frame is back-projected (every [`PIXEL_STEP`]-th pixel)
 //! into voxels of [`VOXEL_M`] that keep the centroid of their points; a plane cell is supported
 //! where a voxel near its centre (one voxel aside, up to [`SUPPORT_M`] along its normal) has its
-//! centroid within [`SUPPORT_M`] of the plane. A false plane (fused from MVS errors, or a curved object taken for a plane) has
-//! little support; a plane shifted from its surface by more than the gate has none.
+//! centroid within [`SUPPORT_M`] of the plane. A false plane (fused from MVS errors, or a curved
+//! object taken for a plane) has little support; a plane shifted from its surface by more than the
+//! gate has none.
 
 use crate::classes::PlaneClass;
 use crate::frame::PosedFrame;
-use crate::fusion::PlaneMap;
+use crate::fusion::{PlaneMap, Voxel, voxel_key};
 use crate::raster::DepthMap;
 use glam::DVec3;
 use serde::Serialize;
@@ -28,7 +29,7 @@ pub const SUPPORTED_PLANE_SHARE: f64 = 0.5;
 #[derive(Debug, Default)]
 pub struct SurfaceSamples {
     /// Per voxel: sum of its points and their count.
-    voxels: HashMap<[i32; 3], (DVec3, u32)>,
+    voxels: HashMap<Voxel, (DVec3, u32)>,
 }
 
 impl SurfaceSamples {
@@ -51,8 +52,16 @@ impl SurfaceSamples {
         }
     }
 
+    /// Whether no GT depth sample was added.
+    pub fn is_empty(&self) -> bool {
+        self.voxels.is_empty()
+    }
+
     fn add(&mut self, x: DVec3) {
-        let e = self.voxels.entry(voxel_of(x)).or_insert((DVec3::ZERO, 0));
+        let e = self
+            .voxels
+            .entry(voxel_key(x, VOXEL_M))
+            .or_insert((DVec3::ZERO, 0));
         e.0 += x;
         e.1 += 1;
     }
@@ -64,12 +73,12 @@ impl SurfaceSamples {
     fn support(&self, x: DVec3, normal: DVec3) -> Option<f64> {
         let steps = (SUPPORT_M / (0.5 * VOXEL_M)).ceil() as i32;
         let (a, b) = normal.any_orthonormal_pair();
-        let mut seen: Vec<[i32; 3]> = Vec::new();
+        let mut seen: Vec<Voxel> = Vec::new();
         let mut best: Option<f64> = None;
         for (da, db) in (-1..=1).flat_map(|i| (-1..=1).map(move |j| (i, j))) {
             let aside = x + (a * f64::from(da) + b * f64::from(db)) * VOXEL_M;
             for i in -steps..=steps {
-                let key = voxel_of(aside + normal * (f64::from(i) * 0.5 * VOXEL_M));
+                let key = voxel_key(aside + normal * (f64::from(i) * 0.5 * VOXEL_M), VOXEL_M);
                 if seen.contains(&key) {
                     continue;
                 }
@@ -84,11 +93,6 @@ impl SurfaceSamples {
         }
         best
     }
-}
-
-fn voxel_of(x: DVec3) -> [i32; 3] {
-    let v = (x / VOXEL_M).floor();
-    [v.x as i32, v.y as i32, v.z as i32]
 }
 
 /// One confirmed plane against the GT surface.

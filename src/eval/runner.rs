@@ -355,7 +355,6 @@ pub fn evaluate(
     let observe_config = crate::fusion::ObserveConfig::default();
     let mut map_gt = source.world_planes().map(super::map::MapGroundTruth::new);
     let mut surface = super::map_depth::SurfaceSamples::new();
-    let mut surface_seen = false;
     let mut fuse_ms = 0.0;
     let mut failed = 0;
     let mut by_depth = LabelledShares::default();
@@ -415,7 +414,6 @@ pub fn evaluate(
                     if let Some(gt_depth) = &target.depth {
                         if with_map {
                             surface.observe(&target, gt_depth);
-                            surface_seen = true;
                         }
                         acc_final.add(depth_metrics(
                             rec.depth.as_slice(),
@@ -530,7 +528,7 @@ pub fn evaluate(
             .as_ref()
             .filter(|_| with_map)
             .map(|gt| super::map::evaluate_map(gt, &map)),
-        map_depth: (with_map && surface_seen)
+        map_depth: (with_map && !surface.is_empty())
             .then(|| super::map_depth::evaluate_map_depth(&surface, &map)),
         fuse_ms: with_map.then(|| fuse_ms / n),
         abs_rel_breakdown: AbsRelBreakdown {

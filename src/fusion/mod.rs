@@ -106,9 +106,10 @@ pub struct FusionConfig {
     /// … and of those certain observations only the ones whose normal lies within this many
     /// degrees of the plane's when they join count. A plane MVS fits across a room corner (the
     /// chord of the two walls, upright, 28° off them on seed 1, 5–7 m² in the map) was confirmed
-    /// by 10 certain sightings whose normals scattered 10–20° about it (median 10°, tilted 12–19°
-    /// off upright), since each view sees the corner at another angle; the sightings of real
-    /// planes scatter 0–3° (median; a seed-5 box face 21° off the walls 5°). On the four
+    /// by 10 certain sightings whose normals lay a median 10° and up to 20° from their mean
+    /// (several tilted 11–19° off upright), since each view sees the corner at another angle; for
+    /// the planes of seeds 1 and 5 that match a GT plane the median is 0–3°, but for a seed-5 box
+    /// face 21° off the walls (5°) and a seed-1 far wall with 6 % GT support (11°). On the four
     /// 300-frame rooms (seeds 5 / 1 / 3 / 7) by default 10: map precision 1.0 / 0.667 / 1.0 / 1.0
     /// → 1.0 / 0.727 / 1.0 / 1.0 at the same recall; at 6 the box face was lost (seed-5 recall
     /// 0.667 → 0.611). The HoloLens maps (100 frames, and the bundled 40) and `synth_room1` are
@@ -660,10 +661,11 @@ pub struct PlaneSnapshot {
     pub mesh: PlaneMesh,
 }
 
-type Voxel = (i32, i32, i32);
+/// A voxel of a grid over the world, by integer coordinates.
+pub(crate) type Voxel = (i32, i32, i32);
 
-/// The index voxel (of side `voxel_m`) holding a point.
-fn voxel_key(x: DVec3, voxel_m: f64) -> Voxel {
+/// The voxel (of side `voxel_m`) holding a point.
+pub(crate) fn voxel_key(x: DVec3, voxel_m: f64) -> Voxel {
     let v = x / voxel_m;
     (v.x.floor() as i32, v.y.floor() as i32, v.z.floor() as i32)
 }

@@ -7,7 +7,8 @@
 //!    cached by frame id ([`features`]).
 //! 2. **cost volume** — per-pixel matching cost on a dense inverse-depth grid against every source,
 //!    in-view samples only, occlusion-capped mean over sources ([`cost`]); then every slanted hypothesis' cost
-//!    at every pixel of the half-working-resolution grid ([`volume::plane_soft_argmax`]).
+//!    at every pixel of the half-working-resolution grid ([`volume::plane_soft_argmax_with_priors`],
+//!    the plane priors only at textureless pixels).
 //! 3. **aggregation** — edge-aware recursive filtering of each hypothesis' cost slice and the
 //!    soft-argmax (softmin with temperature) to plane parameters and a confidence ([`volume`]).
 //! 4. **refinement** — an exact-warp search of quarter-level offsets with edge-aware aggregation and

@@ -560,6 +560,7 @@ pub fn pixel_rays(k: &Intrinsics) -> Vec<Vec3> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::mvs::cost::InverseDepthLevels;
 
     #[test]
     fn lane_filter_matches_the_scalar_filter() {
@@ -668,7 +669,7 @@ mod tests {
         // the fixed hypotheses 0.5 and 1.5 and next to the prior 0.6. Right half textureless: a
         // dip of 0.05 at 0.6. An edge in the guide keeps the halves apart.
         let (w, h) = (20usize, 4usize);
-        let levels = super::super::cost::InverseDepthLevels::new(0.5, 10.0, 96);
+        let levels = InverseDepthLevels::new(0.5, 10.0, 96);
         let mut data = Vec::with_capacity(w * h * levels.count);
         for i in 0..w * h {
             for l in 0..levels.count {
